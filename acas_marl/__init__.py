@@ -1,0 +1,44 @@
+"""acas_marl: learned airborne collision avoidance in the ACAS 2D airspace of the paper.
+
+    >>> import acas_marl
+    >>> env = acas_marl.parallel_env(scenario="paper")
+    >>> obs, infos = env.reset(seed=0)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from acas_marl.env import AcasParallelEnv, EpisodeFinishedError
+from acas_marl.scenario import Scenario, paper
+from acas_marl.scenario_io import load_scenario
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AcasParallelEnv",
+    "EpisodeFinishedError",
+    "Scenario",
+    "__version__",
+    "env",
+    "load_scenario",
+    "paper",
+    "parallel_env",
+]
+
+
+def parallel_env(
+    scenario: Scenario | str | None = "paper", render_mode: str | None = None, **overrides: Any
+) -> AcasParallelEnv:
+    """The PettingZoo parallel env of ``scenario``; every aircraft is an agent."""
+    return AcasParallelEnv(scenario=scenario, render_mode=render_mode, **overrides)
+
+
+def env(
+    scenario: Scenario | str | None = "paper", render_mode: str | None = None, **overrides: Any
+) -> Any:
+    """The AEC version of :func:`parallel_env` (PettingZoo's ``parallel_to_aec``)."""
+    from pettingzoo.utils import parallel_to_aec, wrappers
+
+    aec = parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides))
+    return wrappers.OrderEnforcingWrapper(aec)

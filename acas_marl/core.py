@@ -1,0 +1,700 @@
+"""The one simulation core: state arrays of shape (encounters, aircraft) and one compiled step.
+
+Every consumer steps encounters through :class:`Core`: the PettingZoo env with one encounter,
+the batched Monte-Carlo engine and vector envs with thousands. Kinematics and geometry come from
+:mod:`acas_marl.physics`; outcomes (collision, then goal, then timeout), the reward (eqs. 23-30
+as intended, NOTES.md), the safety cost, the observation (eq. 21) and per-episode accumulators
+are computed here, once, inside the compiled loop.
+
+The kernels are numba functions written in the subset of Python that numba compiles; with
+``NUMBA_DISABLE_JIT=1`` the same source runs as plain Python (slowly) with the same results.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from acas_marl.physics import (
+    advance,
+    goal_geometry,
+    heading_error_deg,
+    min_distance_in_step,
+    relative_geometry,
+    turn_rate,
+)
+from acas_marl.scenario import Scenario
+
+# --- status codes (ST array) -------------------------------------------------------------------
+IDLE = -1  #: never reset
+ACTIVE = 0
+GOAL = 1
+COLLISION = 2
+TIMEOUT = 3
+OUTCOME_NAMES = {GOAL: "goal", COLLISION: "collision", TIMEOUT: "timeout"}
+
+# --- state fields S[e, i, :] ------------------------------------------------------------------
+S_X, S_Y, S_PSI, S_X0, S_Y0, S_DGOAL0, S_DDEVMAX, S_DGOALMAX = range(8)
+# per-episode accumulators
+A_PATH, A_MIN_DSEP, A_MIN_DCPA, A_T_THREAT, A_COST, A_RETURN, A_T_END = range(8, 15)
+NS = 15
+
+# --- aircraft parameters P[i, :] --------------------------------------------------------------
+P_V, P_AMAX, P_RCOL, P_HAS_GOAL, P_GX, P_GY, P_RGOAL, P_TEAM = range(8)
+NP = 8
+
+# --- global parameters G[:] -------------------------------------------------------------------
+(
+    G_DT,
+    G_T,
+    G_MAX_STEPS,
+    G_R_GOAL,
+    G_R_COL,
+    G_DSAFE_F,
+    G_K_PHI,
+    G_K_CPA,
+    G_K_DEV,
+    G_K_GOAL,
+    G_TIME_DISC,
+    G_SHARED,
+    G_NORMALISE,
+    G_SINCOS,
+    G_N_INTR,
+    G_DIAG,
+    G_VMAX,
+    G_DDEVMAX,
+) = range(18)
+NG = 18
+
+# --- outputs O[e, i, :]: raw SI values, the source of infos and metrics ------------------------
+(
+    O_T,
+    O_X,
+    O_Y,
+    O_PSI,
+    O_D_GOAL,
+    O_D_DEV,
+    O_PHI_GOAL,
+    O_D_SEP,
+    O_D_CPA,
+    O_V_CLOSING,
+    O_R_PHI,
+    O_R_CPA,
+    O_R_DEV,
+    O_R_DGOAL,
+    O_R_STEP,
+    O_D_T,
+    O_R_TERM,
+    O_REWARD,
+    O_COST,
+    O_INTRUDER,
+) = range(20)
+NO = 20
+
+#: Names of the output fields, in order (``psi`` and ``phi_goal`` in degrees).
+OUTPUT_FIELDS: tuple[str, ...] = (
+    "t",
+    "x",
+    "y",
+    "psi",
+    "d_goal",
+    "d_dev",
+    "phi_goal",
+    "d_sep",
+    "d_cpa",
+    "v_closing",
+    "r_phi_goal",
+    "r_d_cpa",
+    "r_d_dev",
+    "r_d_goal",
+    "r_step",
+    "d_t",
+    "r_terminal",
+    "reward",
+    "cost",
+    "intruder",
+)
+
+#: Names of the per-episode accumulators, in order.
+ACCUMULATOR_FIELDS: tuple[str, ...] = (
+    "path_length",
+    "min_d_sep",
+    "min_abs_d_cpa",
+    "time_threat",
+    "cost_sum",
+    "return",
+    "t_end",
+)
+
+_FAR = 1e12
+Arr = np.ndarray
+
+
+# --- reward components (eqs. 27-30, as intended) ----------------------------------------------
+@njit(cache=True)
+def r_phi_goal(dphi_deg: float, k: float) -> float:
+    """Eq. 27: (1 - Δφ_goal / 180)^k."""
+    return (1.0 - dphi_deg / 180.0) ** k
+
+
+@njit(cache=True)
+def r_d_cpa(d_cpa: float, d_safe: float, k: float) -> float:
+    """Eq. 28: min(1, (|d_cpa| / D_safe)^k)."""
+    return min(1.0, (abs(d_cpa) / d_safe) ** k)
+
+
+@njit(cache=True)
+def r_d_dev(d_dev: float, d_devmax: float, k: float) -> float:
+    """Eq. 29 as intended: (1 - |d_dev| / D_devmax)^k if |d_dev| <= D_devmax, else 0."""
+    a = abs(d_dev)
+    if a > d_devmax:
+        return 0.0
+    return (1.0 - a / d_devmax) ** k
+
+
+@njit(cache=True)
+def r_d_goal(d_goal: float, d_goalmax: float, k: float) -> float:
+    """Eq. 30 as intended: min(1, (1 - d_goal / d_goalmax)^k), 0 beyond d_goalmax."""
+    u = 1.0 - d_goal / d_goalmax
+    if u <= 0.0:
+        return 0.0
+    return min(1.0, u**k)
+
+
+# --- kernels ----------------------------------------------------------------------------------
+@njit(cache=True)
+def _outputs(
+    e: int, S: Arr, ST: Arr, steps: Arr, P: Arr, G: Arr, O: Arr, OBS: Arr,
+    present: Arr, dmin: Arr, pair: Arr, order: Arr,
+) -> None:
+    """Geometry, observation and step reward (not the terminal part) of every present aircraft."""
+    N = S.shape[1]
+    dt = G[G_DT]
+    T = G[G_T]
+    t = steps[e] * dt
+    D = G[G_DIAG]
+    vmax = G[G_VMAX]
+    d_sep_norm = D + 2.0 * vmax * T
+    K = int(G[G_N_INTR])
+    sincos = G[G_SINCOS] > 0.5
+    normalise = G[G_NORMALISE] > 0.5
+    d_t = 1.0 - t / T if G[G_TIME_DISC] > 0.5 else 1.0
+    if d_t < 0.0:
+        d_t = 0.0
+    # pairwise geometry
+    for i in range(N):
+        for j in range(N):
+            if i != j and present[i] and present[j]:
+                ds, dc, vc = relative_geometry(
+                    S[e, i, S_X],
+                    S[e, i, S_Y],
+                    S[e, i, S_PSI],
+                    P[i, P_V],
+                    S[e, j, S_X],
+                    S[e, j, S_Y],
+                    S[e, j, S_PSI],
+                    P[j, P_V],
+                )
+                pair[i, j, 0] = ds
+                pair[i, j, 1] = dc
+                pair[i, j, 2] = vc
+    for i in range(N):
+        if not present[i]:
+            continue
+        v = P[i, P_V]
+        psi_deg = math.degrees(S[e, i, S_PSI])
+        O[e, i, O_T] = t
+        O[e, i, O_X] = S[e, i, S_X]
+        O[e, i, O_Y] = S[e, i, S_Y]
+        O[e, i, O_PSI] = psi_deg
+        # intruders ordered by threat: closing ones (v_closing <= 0) first, each group nearest first
+        n_int = 0
+        for j in range(N):
+            if j != i and present[j]:
+                order[n_int] = j
+                n_int += 1
+        for a in range(n_int):
+            best = a
+            for b in range(a + 1, n_int):
+                jb = order[b]
+                jbest = order[best]
+                kb = pair[i, jb, 0] + (_FAR if pair[i, jb, 2] > 0.0 else 0.0)
+                kbest = pair[i, jbest, 0] + (_FAR if pair[i, jbest, 2] > 0.0 else 0.0)
+                if kb < kbest:
+                    best = b
+            tmp = order[a]
+            order[a] = order[best]
+            order[best] = tmp
+        if n_int > 0:
+            j0 = order[0]
+            d_sep = pair[i, j0, 0]
+            d_cpa = pair[i, j0, 1]
+            v_cl = pair[i, j0, 2]
+            O[e, i, O_INTRUDER] = j0
+        else:
+            d_sep = math.inf
+            d_cpa = math.inf
+            v_cl = math.inf
+            O[e, i, O_INTRUDER] = -1.0
+        O[e, i, O_D_SEP] = d_sep
+        O[e, i, O_D_CPA] = d_cpa
+        O[e, i, O_V_CLOSING] = v_cl
+        d_safe = G[G_DSAFE_F] * P[i, P_RCOL]
+        O[e, i, O_COST] = 1.0 if dmin[i] < d_safe else 0.0
+        # goal geometry and step reward
+        has_goal = P[i, P_HAS_GOAL] > 0.5
+        if has_goal:
+            d_goal, phi_goal, d_dev = goal_geometry(
+                S[e, i, S_X], S[e, i, S_Y], S[e, i, S_X0], S[e, i, S_Y0], P[i, P_GX], P[i, P_GY]
+            )
+            rphi = r_phi_goal(heading_error_deg(psi_deg, phi_goal), G[G_K_PHI])
+            rcpa = r_d_cpa(d_cpa, d_safe, G[G_K_CPA]) if n_int > 0 else 1.0
+            rdev = r_d_dev(d_dev, S[e, i, S_DDEVMAX], G[G_K_DEV])
+            rgoal = r_d_goal(d_goal, S[e, i, S_DGOALMAX], G[G_K_GOAL])
+            if n_int > 0 and v_cl <= 0.0:  # eq. 26: threat phase
+                r_step = rphi * rcpa * rdev
+            else:  # resolved phase (or no intruder at all)
+                r_step = rphi * rgoal
+        else:
+            d_goal = 0.0
+            phi_goal = 0.0
+            d_dev = 0.0
+            rphi = 0.0
+            rcpa = 0.0
+            rdev = 0.0
+            rgoal = 0.0
+            r_step = 0.0
+        O[e, i, O_D_GOAL] = d_goal
+        O[e, i, O_D_DEV] = d_dev
+        O[e, i, O_PHI_GOAL] = phi_goal
+        O[e, i, O_R_PHI] = rphi
+        O[e, i, O_R_CPA] = rcpa
+        O[e, i, O_R_DEV] = rdev
+        O[e, i, O_R_DGOAL] = rgoal
+        O[e, i, O_R_STEP] = r_step
+        O[e, i, O_D_T] = d_t if has_goal else 0.0
+        # observation (eq. 21), then K intruder triples
+        k = 0
+        if normalise:
+            OBS[e, i, k] = t / T
+        else:
+            OBS[e, i, k] = t
+        k += 1
+        if sincos:
+            OBS[e, i, k] = math.sin(S[e, i, S_PSI])
+            OBS[e, i, k + 1] = math.cos(S[e, i, S_PSI])
+            k += 2
+        else:
+            OBS[e, i, k] = psi_deg / 360.0 if normalise else psi_deg
+            k += 1
+        if has_goal:
+            if normalise:
+                OBS[e, i, k] = d_dev / (v * T)
+                OBS[e, i, k + 1] = d_goal / S[e, i, S_DGOALMAX]
+            else:
+                OBS[e, i, k] = d_dev
+                OBS[e, i, k + 1] = d_goal
+        else:
+            OBS[e, i, k] = 0.0
+            OBS[e, i, k + 1] = 0.0
+        k += 2
+        if sincos:
+            if has_goal:
+                OBS[e, i, k] = math.sin(math.radians(phi_goal))
+                OBS[e, i, k + 1] = math.cos(math.radians(phi_goal))
+            else:
+                OBS[e, i, k] = 0.0
+                OBS[e, i, k + 1] = 0.0
+            k += 2
+        else:
+            if has_goal:
+                OBS[e, i, k] = phi_goal / 360.0 if normalise else phi_goal
+            else:
+                OBS[e, i, k] = 0.0
+            k += 1
+        v_norm = v + vmax
+        for m in range(K):
+            if m < n_int:
+                jm = order[m]
+                ds = pair[i, jm, 0]
+                dc = pair[i, jm, 1]
+                vc = pair[i, jm, 2]
+                if normalise:
+                    OBS[e, i, k] = ds / d_sep_norm
+                    OBS[e, i, k + 1] = dc / D
+                    OBS[e, i, k + 2] = vc / v_norm
+                else:
+                    OBS[e, i, k] = ds
+                    OBS[e, i, k + 1] = dc
+                    OBS[e, i, k + 2] = vc
+            else:  # padding: far away, wide miss, diverging
+                if normalise:
+                    OBS[e, i, k] = 1.0
+                    OBS[e, i, k + 1] = 1.0
+                    OBS[e, i, k + 2] = 1.0
+                else:
+                    OBS[e, i, k] = d_sep_norm
+                    OBS[e, i, k + 1] = d_sep_norm
+                    OBS[e, i, k + 2] = v_norm
+            k += 3
+
+
+@njit(cache=True)
+def reset_kernel(
+    S: Arr, ST: Arr, steps: Arr, P: Arr, G: Arr, O: Arr, OBS: Arr, init: Arr, idx: Arr,
+    present: Arr, dmin: Arr, pair: Arr, order: Arr,
+) -> None:
+    """Start encounters ``idx`` from ``init[k] = (x, y, psi_deg)`` per aircraft."""
+    N = S.shape[1]
+    T = G[G_T]
+    for kk in range(idx.shape[0]):
+        e = idx[kk]
+        steps[e] = 0
+        for i in range(N):
+            S[e, i, S_X] = init[kk, i, 0]
+            S[e, i, S_Y] = init[kk, i, 1]
+            S[e, i, S_PSI] = math.radians(init[kk, i, 2]) % (2.0 * math.pi)
+            S[e, i, S_X0] = init[kk, i, 0]
+            S[e, i, S_Y0] = init[kk, i, 1]
+            if P[i, P_HAS_GOAL] > 0.5:
+                d0 = math.hypot(P[i, P_GX] - init[kk, i, 0], P[i, P_GY] - init[kk, i, 1])
+            else:
+                d0 = 0.0
+            S[e, i, S_DGOAL0] = d0
+            ddm = G[G_DDEVMAX]
+            S[e, i, S_DDEVMAX] = ddm if ddm > 0.0 else 0.5 * d0
+            if S[e, i, S_DDEVMAX] <= 0.0:
+                S[e, i, S_DDEVMAX] = 1e-9
+            S[e, i, S_DGOALMAX] = d0 + P[i, P_V] * T
+            S[e, i, A_PATH] = 0.0
+            S[e, i, A_MIN_DSEP] = math.inf
+            S[e, i, A_MIN_DCPA] = math.inf
+            S[e, i, A_T_THREAT] = 0.0
+            S[e, i, A_COST] = 0.0
+            S[e, i, A_RETURN] = 0.0
+            S[e, i, A_T_END] = 0.0
+            ST[e, i] = ACTIVE
+            present[i] = True
+        for i in range(N):
+            dmin[i] = math.inf
+            for j in range(N):
+                if j != i:
+                    d = math.hypot(S[e, i, S_X] - S[e, j, S_X], S[e, i, S_Y] - S[e, j, S_Y])
+                    dmin[i] = min(dmin[i], d)
+        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order)
+        for i in range(N):
+            S[e, i, A_MIN_DSEP] = dmin[i]
+            O[e, i, O_R_STEP] = 0.0
+            O[e, i, O_R_TERM] = 0.0
+            O[e, i, O_REWARD] = 0.0
+
+
+@njit(cache=True)
+def step_kernel(
+    S: Arr, ST: Arr, steps: Arr, P: Arr, G: Arr, actions: Arr, O: Arr, OBS: Arr,
+    present: Arr, dmin: Arr, pair: Arr, order: Arr, old: Arr, flags: Arr,
+) -> None:
+    """Advance every live encounter by one step with ``actions[e, i]`` in [-1, 1] (clipped)."""
+    E, N = ST.shape
+    dt = G[G_DT]
+    max_steps = int(G[G_MAX_STEPS])
+    any_goal = False
+    for i in range(N):
+        if P[i, P_HAS_GOAL] > 0.5:
+            any_goal = True
+    for e in range(E):
+        live = False
+        for i in range(N):
+            present[i] = ST[e, i] == ACTIVE
+            if present[i]:
+                live = True
+        if not live:
+            continue
+        # 1. kinematics (eqs. 1-3)
+        for i in range(N):
+            old[i, 0] = S[e, i, S_X]
+            old[i, 1] = S[e, i, S_Y]
+            flags[i] = 0
+            dmin[i] = math.inf
+            if present[i]:
+                a = actions[e, i]
+                if a > 1.0:
+                    a = 1.0
+                elif a < -1.0:
+                    a = -1.0
+                v = P[i, P_V]
+                x, y, psi = advance(
+                    S[e, i, S_X], S[e, i, S_Y], S[e, i, S_PSI], v,
+                    turn_rate(a * P[i, P_AMAX], v), dt,
+                )
+                S[e, i, S_X] = x
+                S[e, i, S_Y] = y
+                S[e, i, S_PSI] = psi
+                S[e, i, A_PATH] += v * dt
+        steps[e] += 1
+        t = steps[e] * dt
+        # 2. collision: separation below R_i + R_j at any time in the step
+        for i in range(N):
+            if not present[i]:
+                continue
+            for j in range(i + 1, N):
+                if not present[j]:
+                    continue
+                d = min_distance_in_step(
+                    old[i, 0], old[i, 1], S[e, i, S_X], S[e, i, S_Y],
+                    old[j, 0], old[j, 1], S[e, j, S_X], S[e, j, S_Y],
+                )
+                dmin[i] = min(dmin[i], d)
+                dmin[j] = min(dmin[j], d)
+                if d < P[i, P_RCOL] + P[j, P_RCOL]:
+                    flags[i] = COLLISION
+                    flags[j] = COLLISION
+        # 3. goal, 4. timeout
+        timeout = steps[e] >= max_steps
+        for i in range(N):
+            if present[i] and flags[i] == 0:
+                if P[i, P_HAS_GOAL] > 0.5:
+                    dg = math.hypot(S[e, i, S_X] - P[i, P_GX], S[e, i, S_Y] - P[i, P_GY])
+                    if dg < P[i, P_RGOAL]:
+                        flags[i] = GOAL
+                if flags[i] == 0 and timeout:
+                    flags[i] = TIMEOUT
+        # an aircraft without a goal stops when no aircraft with a goal flies any more
+        if any_goal:
+            goal_left = False
+            for i in range(N):
+                if present[i] and flags[i] == 0 and P[i, P_HAS_GOAL] > 0.5:
+                    goal_left = True
+            if not goal_left:
+                for i in range(N):
+                    if present[i] and flags[i] == 0:
+                        flags[i] = TIMEOUT
+        # 5. geometry, observation and step reward at the new state
+        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order)
+        # 6. terminal reward (eq. 25), total reward (eq. 23), accumulators
+        for i in range(N):
+            if not present[i]:
+                continue
+            r_term = 0.0
+            if P[i, P_HAS_GOAL] > 0.5:
+                if flags[i] == GOAL:
+                    r_term = G[G_R_GOAL]
+                elif flags[i] == COLLISION:
+                    r_term = G[G_R_COL]
+            O[e, i, O_R_TERM] = r_term
+            O[e, i, O_REWARD] = O[e, i, O_D_T] * O[e, i, O_R_STEP] + r_term
+            S[e, i, A_MIN_DSEP] = min(S[e, i, A_MIN_DSEP], dmin[i])
+            vc = O[e, i, O_V_CLOSING]
+            if vc <= 0.0:
+                S[e, i, A_MIN_DCPA] = min(S[e, i, A_MIN_DCPA], abs(O[e, i, O_D_CPA]))
+            if vc < 0.0:
+                S[e, i, A_T_THREAT] += dt
+            S[e, i, A_COST] += O[e, i, O_COST]
+        if G[G_SHARED] > 0.5:  # shared mode: each team member gets the team's mean reward
+            total = 0.0
+            n_team = 0
+            for i in range(N):
+                if present[i] and P[i, P_TEAM] > 0.5:
+                    total += O[e, i, O_REWARD]
+                    n_team += 1
+            if n_team > 0:
+                for i in range(N):
+                    if present[i] and P[i, P_TEAM] > 0.5:
+                        O[e, i, O_REWARD] = total / n_team
+        for i in range(N):
+            if present[i]:
+                S[e, i, A_RETURN] += O[e, i, O_REWARD]
+                if flags[i] != 0:
+                    ST[e, i] = flags[i]
+                    S[e, i, A_T_END] = t
+
+
+# --- the Python face of the core --------------------------------------------------------------
+def observation_size(scenario: Scenario) -> int:
+    """Length of an aircraft's observation vector: 5 (or 7 with sincos) + 3 K."""
+    own = 7 if scenario.observation.heading_encoding == "sincos" else 5
+    return own + 3 * scenario.observation.n_intruders
+
+
+def observation_names(scenario: Scenario) -> tuple[str, ...]:
+    """Feature names of the observation vector, in order."""
+    sincos = scenario.observation.heading_encoding == "sincos"
+    names = ["t"]
+    names += ["sin_psi", "cos_psi"] if sincos else ["psi"]
+    names += ["d_dev", "d_goal"]
+    names += ["sin_phi_goal", "cos_phi_goal"] if sincos else ["phi_goal"]
+    for m in range(scenario.observation.n_intruders):
+        names += [f"d_sep_{m}", f"d_cpa_{m}", f"v_closing_{m}"]
+    return tuple(names)
+
+
+def observation_bounds(scenario: Scenario, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds that every observation of aircraft ``index`` lies in (float32 arrays).
+
+    They follow from the physics: nobody can be farther than the airspace diagonal plus both
+    aircraft's flight over an episode, d_dev cannot exceed V T, and so on. A margin of 1 %
+    covers floating-point rounding.
+    """
+    sc = scenario
+    ac = sc.aircraft[index]
+    T = sc.t_episode
+    D = sc.airspace.diagonal
+    vmax = max(a.speed for a in sc.aircraft)
+    v = ac.speed
+    sincos = sc.observation.heading_encoding == "sincos"
+    norm = sc.observation.normalise
+    d_sep_max = D + 2.0 * vmax * T
+    d_goalmax = 0.0
+    if ac.goal is not None:
+        d_goalmax = D + v * T
+    lo: list[float] = []
+    hi: list[float] = []
+
+    def add(a: float, b: float) -> None:
+        lo.append(a)
+        hi.append(b)
+
+    add(0.0, 1.0 if norm else T)
+    if sincos:
+        add(-1.0, 1.0)
+        add(-1.0, 1.0)
+    else:
+        add(0.0, 1.0 if norm else 360.0)
+    add(-1.0 if norm else -v * T, 1.0 if norm else v * T)
+    add(0.0, 1.0 if norm else d_goalmax)
+    if sincos:
+        add(-1.0, 1.0)
+        add(-1.0, 1.0)
+    else:
+        add(0.0, 1.0 if norm else 360.0)
+    v_norm = v + vmax
+    for _ in range(sc.observation.n_intruders):
+        add(0.0, 1.0 if norm else d_sep_max)
+        c = d_sep_max / D if norm else d_sep_max
+        add(-c, c)
+        add(-1.0 if norm else -v_norm, 1.0 if norm else v_norm)
+    low = np.asarray(lo, dtype=np.float64)
+    high = np.asarray(hi, dtype=np.float64)
+    margin = 0.01 * (high - low)
+    return (low - margin).astype(np.float32), (high + margin).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class _Packed:
+    P: np.ndarray
+    G: np.ndarray
+
+
+def pack(scenario: Scenario) -> _Packed:
+    """Scenario -> the parameter arrays the kernels read."""
+    sc = scenario
+    N = len(sc.aircraft)
+    P = np.zeros((N, NP))
+    team = sc.reward_mode == "shared"
+    for i, ac in enumerate(sc.aircraft):
+        P[i, P_V] = ac.speed
+        P[i, P_AMAX] = ac.a_lat_max
+        P[i, P_RCOL] = ac.r_collision
+        if ac.goal is not None:
+            P[i, P_HAS_GOAL] = 1.0
+            P[i, P_GX] = ac.goal.x
+            P[i, P_GY] = ac.goal.y
+            P[i, P_RGOAL] = ac.goal.radius
+        P[i, P_TEAM] = 1.0 if (team and ac.control == "learn" and ac.goal is not None) else 0.0
+    r = sc.reward
+    G = np.zeros(NG)
+    G[G_DT] = sc.dt
+    G[G_T] = sc.t_episode
+    G[G_MAX_STEPS] = sc.max_steps
+    G[G_R_GOAL] = r.r_goal
+    G[G_R_COL] = r.r_collision
+    G[G_DSAFE_F] = r.d_safe_factor
+    G[G_K_PHI] = r.k_phi_goal
+    G[G_K_CPA] = r.k_d_cpa
+    G[G_K_DEV] = r.k_d_dev
+    G[G_K_GOAL] = r.k_d_goal
+    G[G_TIME_DISC] = 1.0 if r.time_discount else 0.0
+    G[G_SHARED] = 1.0 if team else 0.0
+    G[G_NORMALISE] = 1.0 if sc.observation.normalise else 0.0
+    G[G_SINCOS] = 1.0 if sc.observation.heading_encoding == "sincos" else 0.0
+    G[G_N_INTR] = sc.observation.n_intruders
+    G[G_DIAG] = sc.airspace.diagonal
+    G[G_VMAX] = max(a.speed for a in sc.aircraft)
+    G[G_DDEVMAX] = r.d_devmax if r.d_devmax is not None else -1.0
+    return _Packed(P=P, G=G)
+
+
+class Core:
+    """``n_encounters`` encounters of one scenario, stepped together by the compiled kernels.
+
+    Arrays (read them, do not write them):
+        S: state and accumulators, shape (E, N, NS); ``S[..., S_PSI]`` in radians.
+        status: per aircraft, ``IDLE``, ``ACTIVE``, ``GOAL``, ``COLLISION`` or ``TIMEOUT``.
+        steps: steps taken in each encounter's current episode.
+        O: raw outputs of the last step or reset, shape (E, N, NO), fields ``OUTPUT_FIELDS``.
+        obs: observations, shape (E, N, obs_dim), float32.
+    """
+
+    def __init__(self, scenario: Scenario, n_encounters: int = 1) -> None:
+        if n_encounters < 1:
+            raise ValueError(f"n_encounters must be >= 1, got {n_encounters}")
+        self.scenario = scenario
+        packed = pack(scenario)
+        self.P = packed.P
+        self.G = packed.G
+        E, N = n_encounters, len(scenario.aircraft)
+        self.n_encounters = E
+        self.n_aircraft = N
+        self.obs_dim = observation_size(scenario)
+        self.S = np.zeros((E, N, NS))
+        self.status = np.full((E, N), IDLE, dtype=np.int64)
+        self.steps = np.zeros(E, dtype=np.int64)
+        self.O = np.zeros((E, N, NO))
+        self.obs = np.zeros((E, N, self.obs_dim), dtype=np.float32)
+        self._present = np.zeros(N, dtype=np.bool_)
+        self._dmin = np.zeros(N)
+        self._pair = np.zeros((N, N, 3))
+        self._order = np.zeros(max(N, 1), dtype=np.int64)
+        self._old = np.zeros((N, 2))
+        self._flags = np.zeros(N, dtype=np.int64)
+
+    def reset(self, init: np.ndarray, idx: np.ndarray | None = None) -> None:
+        """Start encounters ``idx`` (default: all) from ``init`` of shape (len(idx), N, 3)."""
+        if idx is None:
+            idx = np.arange(self.n_encounters, dtype=np.int64)
+        idx = np.asarray(idx, dtype=np.int64)
+        init = np.asarray(init, dtype=np.float64)
+        if init.shape != (idx.shape[0], self.n_aircraft, 3):
+            raise ValueError(
+                f"init must have shape {(idx.shape[0], self.n_aircraft, 3)}, got {init.shape}"
+            )
+        reset_kernel(
+            self.S, self.status, self.steps, self.P, self.G, self.O, self.obs, init, idx,
+            self._present, self._dmin, self._pair, self._order,
+        )
+
+    def step(self, actions: np.ndarray) -> None:
+        """Advance every live encounter; ``actions`` has shape (E, N), values in [-1, 1]."""
+        step_kernel(
+            self.S, self.status, self.steps, self.P, self.G, actions, self.O, self.obs,
+            self._present, self._dmin, self._pair, self._order, self._old, self._flags,
+        )
+
+    @property
+    def done(self) -> np.ndarray:
+        """Encounters with no active aircraft, shape (E,)."""
+        return np.all(self.status != ACTIVE, axis=1)
+
+    def accumulators(self) -> np.ndarray:
+        """Per-episode accumulators, shape (E, N, len(ACCUMULATOR_FIELDS)) (a copy)."""
+        return self.S[:, :, A_PATH : A_T_END + 1].copy()
+
+    def policy_input(self, index: int) -> dict[str, np.ndarray]:
+        """Views of aircraft ``index``'s raw outputs, name -> array of shape (E,), for policies.
+
+        The views stay valid: the core updates its arrays in place.
+        """
+        return {name: self.O[:, index, k] for k, name in enumerate(OUTPUT_FIELDS)}
