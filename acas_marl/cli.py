@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "plot": ("acas_marl.plots", "the paper's figures from a run or evaluation directory"),
     "render": ("acas_marl.render_gif", "write a GIF of one encounter"),
+    "scenario": ("acas_marl.scenario_cli", "list, show and validate scenario files"),
 }
 
 

@@ -23,6 +23,7 @@ from acas_marl.physics import (
     goal_geometry,
     heading_error_deg,
     min_distance_in_step,
+    power,
     relative_geometry,
     turn_rate,
 )
@@ -37,10 +38,10 @@ TIMEOUT = 3
 OUTCOME_NAMES = {GOAL: "goal", COLLISION: "collision", TIMEOUT: "timeout"}
 
 # --- state fields S[e, i, :] ------------------------------------------------------------------
-S_X, S_Y, S_PSI, S_X0, S_Y0, S_DGOAL0, S_DDEVMAX, S_DGOALMAX = range(8)
+S_X, S_Y, S_PSI, S_COS, S_SIN, S_X0, S_Y0, S_DGOAL0, S_DDEVMAX, S_DGOALMAX = range(10)
 # per-episode accumulators
-A_PATH, A_MIN_DSEP, A_MIN_DCPA, A_T_THREAT, A_COST, A_RETURN, A_T_END = range(8, 15)
-NS = 15
+A_PATH, A_MIN_DSEP, A_MIN_DCPA, A_T_THREAT, A_COST, A_RETURN, A_T_END = range(10, 17)
+NS = 17
 
 # --- aircraft parameters P[i, :] --------------------------------------------------------------
 P_V, P_AMAX, P_RCOL, P_HAS_GOAL, P_GX, P_GY, P_RGOAL, P_TEAM = range(8)
@@ -134,41 +135,52 @@ Arr = np.ndarray
 
 
 # --- reward components (eqs. 27-30, as intended) ----------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def r_phi_goal(dphi_deg: float, k: float) -> float:
     """Eq. 27: (1 - Δφ_goal / 180)^k."""
-    return (1.0 - dphi_deg / 180.0) ** k
+    return power(1.0 - dphi_deg / 180.0, k)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def r_d_cpa(d_cpa: float, d_safe: float, k: float) -> float:
     """Eq. 28: min(1, (|d_cpa| / D_safe)^k)."""
-    return min(1.0, (abs(d_cpa) / d_safe) ** k)
+    return min(1.0, power(abs(d_cpa) / d_safe, k))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def r_d_dev(d_dev: float, d_devmax: float, k: float) -> float:
     """Eq. 29 as intended: (1 - |d_dev| / D_devmax)^k if |d_dev| <= D_devmax, else 0."""
     a = abs(d_dev)
     if a > d_devmax:
         return 0.0
-    return (1.0 - a / d_devmax) ** k
+    return power(1.0 - a / d_devmax, k)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def r_d_goal(d_goal: float, d_goalmax: float, k: float) -> float:
     """Eq. 30 as intended: min(1, (1 - d_goal / d_goalmax)^k), 0 beyond d_goalmax."""
     u = 1.0 - d_goal / d_goalmax
     if u <= 0.0:
         return 0.0
-    return min(1.0, u**k)
+    return min(1.0, power(u, k))
 
 
 # --- kernels ----------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _outputs(
-    e: int, S: Arr, ST: Arr, steps: Arr, P: Arr, G: Arr, O: Arr, OBS: Arr,
-    present: Arr, dmin: Arr, pair: Arr, order: Arr,
+    e: int,
+    S: Arr,
+    ST: Arr,
+    steps: Arr,
+    P: Arr,
+    G: Arr,
+    O: Arr,
+    OBS: Arr,
+    present: Arr,
+    dmin: Arr,
+    pair: Arr,
+    order: Arr,
+    vel: Arr,
 ) -> None:
     """Geometry, observation and step reward (not the terminal part) of every present aircraft."""
     N = S.shape[1]
@@ -184,23 +196,33 @@ def _outputs(
     d_t = 1.0 - t / T if G[G_TIME_DISC] > 0.5 else 1.0
     if d_t < 0.0:
         d_t = 0.0
-    # pairwise geometry
+    # pairwise geometry, once per pair (d_sep, d_cpa and v_closing are symmetric)
     for i in range(N):
-        for j in range(N):
-            if i != j and present[i] and present[j]:
+        if present[i]:
+            c = P[i, P_V]
+            vel[i, 0] = c * S[e, i, S_COS]
+            vel[i, 1] = c * S[e, i, S_SIN]
+    for i in range(N):
+        if not present[i]:
+            continue
+        for j in range(i + 1, N):
+            if present[j]:
                 ds, dc, vc = relative_geometry(
                     S[e, i, S_X],
                     S[e, i, S_Y],
-                    S[e, i, S_PSI],
-                    P[i, P_V],
+                    vel[i, 0],
+                    vel[i, 1],
                     S[e, j, S_X],
                     S[e, j, S_Y],
-                    S[e, j, S_PSI],
-                    P[j, P_V],
+                    vel[j, 0],
+                    vel[j, 1],
                 )
                 pair[i, j, 0] = ds
                 pair[i, j, 1] = dc
                 pair[i, j, 2] = vc
+                pair[j, i, 0] = ds
+                pair[j, i, 1] = dc
+                pair[j, i, 2] = vc
     for i in range(N):
         if not present[i]:
             continue
@@ -284,8 +306,8 @@ def _outputs(
             OBS[e, i, k] = t
         k += 1
         if sincos:
-            OBS[e, i, k] = math.sin(S[e, i, S_PSI])
-            OBS[e, i, k + 1] = math.cos(S[e, i, S_PSI])
+            OBS[e, i, k] = S[e, i, S_SIN]
+            OBS[e, i, k + 1] = S[e, i, S_COS]
             k += 2
         else:
             OBS[e, i, k] = psi_deg / 360.0 if normalise else psi_deg
@@ -342,10 +364,22 @@ def _outputs(
             k += 3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reset_kernel(
-    S: Arr, ST: Arr, steps: Arr, P: Arr, G: Arr, O: Arr, OBS: Arr, init: Arr, idx: Arr,
-    present: Arr, dmin: Arr, pair: Arr, order: Arr,
+    S: Arr,
+    ST: Arr,
+    steps: Arr,
+    P: Arr,
+    G: Arr,
+    O: Arr,
+    OBS: Arr,
+    init: Arr,
+    idx: Arr,
+    present: Arr,
+    dmin: Arr,
+    pair: Arr,
+    order: Arr,
+    vel: Arr,
 ) -> None:
     """Start encounters ``idx`` from ``init[k] = (x, y, psi_deg)`` per aircraft."""
     N = S.shape[1]
@@ -356,7 +390,10 @@ def reset_kernel(
         for i in range(N):
             S[e, i, S_X] = init[kk, i, 0]
             S[e, i, S_Y] = init[kk, i, 1]
-            S[e, i, S_PSI] = math.radians(init[kk, i, 2]) % (2.0 * math.pi)
+            psi = math.radians(init[kk, i, 2]) % (2.0 * math.pi)
+            S[e, i, S_PSI] = psi
+            S[e, i, S_COS] = math.cos(psi)
+            S[e, i, S_SIN] = math.sin(psi)
             S[e, i, S_X0] = init[kk, i, 0]
             S[e, i, S_Y0] = init[kk, i, 1]
             if P[i, P_HAS_GOAL] > 0.5:
@@ -382,9 +419,11 @@ def reset_kernel(
             dmin[i] = math.inf
             for j in range(N):
                 if j != i:
-                    d = math.hypot(S[e, i, S_X] - S[e, j, S_X], S[e, i, S_Y] - S[e, j, S_Y])
+                    dx = S[e, i, S_X] - S[e, j, S_X]
+                    dy = S[e, i, S_Y] - S[e, j, S_Y]
+                    d = math.sqrt(dx * dx + dy * dy)
                     dmin[i] = min(dmin[i], d)
-        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order)
+        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order, vel)
         for i in range(N):
             S[e, i, A_MIN_DSEP] = dmin[i]
             O[e, i, O_R_STEP] = 0.0
@@ -392,10 +431,23 @@ def reset_kernel(
             O[e, i, O_REWARD] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_kernel(
-    S: Arr, ST: Arr, steps: Arr, P: Arr, G: Arr, actions: Arr, O: Arr, OBS: Arr,
-    present: Arr, dmin: Arr, pair: Arr, order: Arr, old: Arr, flags: Arr,
+    S: Arr,
+    ST: Arr,
+    steps: Arr,
+    P: Arr,
+    G: Arr,
+    actions: Arr,
+    O: Arr,
+    OBS: Arr,
+    present: Arr,
+    dmin: Arr,
+    pair: Arr,
+    order: Arr,
+    vel: Arr,
+    old: Arr,
+    flags: Arr,
 ) -> None:
     """Advance every live encounter by one step with ``actions[e, i]`` in [-1, 1] (clipped)."""
     E, N = ST.shape
@@ -426,13 +478,21 @@ def step_kernel(
                 elif a < -1.0:
                     a = -1.0
                 v = P[i, P_V]
-                x, y, psi = advance(
-                    S[e, i, S_X], S[e, i, S_Y], S[e, i, S_PSI], v,
-                    turn_rate(a * P[i, P_AMAX], v), dt,
+                x, y, psi, c, s = advance(
+                    S[e, i, S_X],
+                    S[e, i, S_Y],
+                    S[e, i, S_PSI],
+                    S[e, i, S_COS],
+                    S[e, i, S_SIN],
+                    v,
+                    turn_rate(a * P[i, P_AMAX], v),
+                    dt,
                 )
                 S[e, i, S_X] = x
                 S[e, i, S_Y] = y
                 S[e, i, S_PSI] = psi
+                S[e, i, S_COS] = c
+                S[e, i, S_SIN] = s
                 S[e, i, A_PATH] += v * dt
         steps[e] += 1
         t = steps[e] * dt
@@ -444,8 +504,14 @@ def step_kernel(
                 if not present[j]:
                     continue
                 d = min_distance_in_step(
-                    old[i, 0], old[i, 1], S[e, i, S_X], S[e, i, S_Y],
-                    old[j, 0], old[j, 1], S[e, j, S_X], S[e, j, S_Y],
+                    old[i, 0],
+                    old[i, 1],
+                    S[e, i, S_X],
+                    S[e, i, S_Y],
+                    old[j, 0],
+                    old[j, 1],
+                    S[e, j, S_X],
+                    S[e, j, S_Y],
                 )
                 dmin[i] = min(dmin[i], d)
                 dmin[j] = min(dmin[j], d)
@@ -457,7 +523,9 @@ def step_kernel(
         for i in range(N):
             if present[i] and flags[i] == 0:
                 if P[i, P_HAS_GOAL] > 0.5:
-                    dg = math.hypot(S[e, i, S_X] - P[i, P_GX], S[e, i, S_Y] - P[i, P_GY])
+                    gx = S[e, i, S_X] - P[i, P_GX]
+                    gy = S[e, i, S_Y] - P[i, P_GY]
+                    dg = math.sqrt(gx * gx + gy * gy)
                     if dg < P[i, P_RGOAL]:
                         flags[i] = GOAL
                 if flags[i] == 0 and timeout:
@@ -473,7 +541,7 @@ def step_kernel(
                     if present[i] and flags[i] == 0:
                         flags[i] = TIMEOUT
         # 5. geometry, observation and step reward at the new state
-        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order)
+        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order, vel)
         # 6. terminal reward (eq. 25), total reward (eq. 23), accumulators
         for i in range(N):
             if not present[i]:
@@ -659,6 +727,7 @@ class Core:
         self._pair = np.zeros((N, N, 3))
         self._order = np.zeros(max(N, 1), dtype=np.int64)
         self._old = np.zeros((N, 2))
+        self._vel = np.zeros((N, 2))
         self._flags = np.zeros(N, dtype=np.int64)
 
     def reset(self, init: np.ndarray, idx: np.ndarray | None = None) -> None:
@@ -672,15 +741,40 @@ class Core:
                 f"init must have shape {(idx.shape[0], self.n_aircraft, 3)}, got {init.shape}"
             )
         reset_kernel(
-            self.S, self.status, self.steps, self.P, self.G, self.O, self.obs, init, idx,
-            self._present, self._dmin, self._pair, self._order,
+            self.S,
+            self.status,
+            self.steps,
+            self.P,
+            self.G,
+            self.O,
+            self.obs,
+            init,
+            idx,
+            self._present,
+            self._dmin,
+            self._pair,
+            self._order,
+            self._vel,
         )
 
     def step(self, actions: np.ndarray) -> None:
         """Advance every live encounter; ``actions`` has shape (E, N), values in [-1, 1]."""
         step_kernel(
-            self.S, self.status, self.steps, self.P, self.G, actions, self.O, self.obs,
-            self._present, self._dmin, self._pair, self._order, self._old, self._flags,
+            self.S,
+            self.status,
+            self.steps,
+            self.P,
+            self.G,
+            actions,
+            self.O,
+            self.obs,
+            self._present,
+            self._dmin,
+            self._pair,
+            self._order,
+            self._vel,
+            self._old,
+            self._flags,
         )
 
     @property

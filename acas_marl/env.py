@@ -174,8 +174,10 @@ class AcasParallelEnv(ParallelEnv):
         # which output fields go into each aircraft's info
         self._info_cols: list[tuple[tuple[str, ...], list[int]]] = []
         for ac in sc.aircraft:
-            keys = INFO_KEYS if ac.goal is not None else tuple(
-                k for k in INFO_KEYS if k not in GOAL_KEYS
+            keys = (
+                INFO_KEYS
+                if ac.goal is not None
+                else tuple(k for k in INFO_KEYS if k not in GOAL_KEYS)
             )
             self._info_cols.append((keys, [OUTPUT_FIELDS.index(k) for k in keys]))
         self._actions = np.zeros((1, len(self.possible_agents)))

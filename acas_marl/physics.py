@@ -17,60 +17,89 @@ from numba import njit
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def turn_rate(a_lat: float, speed: float) -> float:
     """Eq. 3: psi_dot = a_lat / V (rad/s)."""
     return a_lat / speed
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(
-    x: float, y: float, psi: float, speed: float, psi_dot: float, dt: float
-) -> tuple[float, float, float]:
+    x: float, y: float, psi: float, c: float, s: float, speed: float, psi_dot: float, dt: float
+) -> tuple[float, float, float, float, float]:
     """Integrate eqs. 1-3 over one step of constant ``psi_dot``; exact, not Euler.
 
     The aircraft flies an arc of angle ``psi_dot * dt``; its chord has length
     ``V dt sinc(psi_dot dt / 2)`` and direction ``psi + psi_dot dt / 2``. Exact integration keeps
     a constant-g turn on a closed circle of radius V^2 / a_lat whatever dt is.
 
+    Args:
+        x, y: position (m). psi: heading (rad). c, s: ``cos(psi)``, ``sin(psi)``, carried with
+            the state so that straight flight needs no trigonometry.
+        speed: V (m/s). psi_dot: turn rate (rad/s), eq. 3. dt: step (s).
+
     Returns:
-        (x, y, psi) after the step; psi wrapped to [0, 2 pi).
+        (x, y, psi, cos psi, sin psi) after the step; psi wrapped to [0, 2 pi).
     """
+    if psi_dot == 0.0:
+        return x + speed * dt * c, y + speed * dt * s, psi, c, s
     half = 0.5 * psi_dot * dt
-    if abs(half) < 1e-9:
-        sinc = 1.0 - half * half / 6.0
-    else:
-        sinc = math.sin(half) / half
+    sh = math.sin(half)
+    ch = math.cos(half)
+    sinc = 1.0 - half * half / 6.0 if abs(half) < 1e-6 else sh / half
     chord = speed * dt * sinc
-    mid = psi + half
-    x_new = x + chord * math.cos(mid)
-    y_new = y + chord * math.sin(mid)
-    psi_new = (psi + 2.0 * half) % TWO_PI
-    return x_new, y_new, psi_new
+    cm = c * ch - s * sh  # direction of the chord: psi + half
+    sm = s * ch + c * sh
+    psi_new = psi + 2.0 * half
+    if psi_new < 0.0 or psi_new >= TWO_PI:
+        psi_new = psi_new % TWO_PI
+    return x + chord * cm, y + chord * sm, psi_new, math.cos(psi_new), math.sin(psi_new)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def power(x: float, k: float) -> float:
+    """``x ** k`` for x >= 0, with the paper's exponents (4, 0.5, 1) computed exactly and fast."""
+    if k == 4.0:
+        x2 = x * x
+        return x2 * x2
+    if k == 0.5:
+        return math.sqrt(x)
+    if k == 1.0:
+        return x
+    if k == 2.0:
+        return x * x
+    return x**k
+
+
+@njit(cache=True, error_model="numpy")
 def wrap_deg(angle: float) -> float:
     """Wrap an angle in degrees to [0, 360)."""
+    if 0.0 <= angle < 360.0:
+        return angle
+    if -360.0 <= angle < 0.0:
+        a = angle + 360.0
+        return 0.0 if a >= 360.0 else a
     a = angle % 360.0
     return 0.0 if a >= 360.0 else a
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def heading_error_deg(psi_deg: float, phi_deg: float) -> float:
     """Eq. 27's Δφ_goal = min(|ψ - φ|, 360 - |ψ - φ|), in [0, 180] degrees."""
-    d = abs(psi_deg - phi_deg) % 360.0
+    d = abs(psi_deg - phi_deg)
+    if d >= 360.0:
+        d = d % 360.0
     return min(d, 360.0 - d)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def signed_heading_error_deg(psi_deg: float, phi_deg: float) -> float:
     """φ - ψ wrapped to (-180, 180]: positive when the bearing lies counter-clockwise."""
     d = (phi_deg - psi_deg) % 360.0
     return d - 360.0 if d > 180.0 else d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def goal_geometry(
     x: float, y: float, x0: float, y0: float, xg: float, yg: float
 ) -> tuple[float, float, float]:
@@ -86,11 +115,11 @@ def goal_geometry(
     """
     gx = xg - x
     gy = yg - y
-    d_goal = math.hypot(gx, gy)
+    d_goal = math.sqrt(gx * gx + gy * gy)
     phi = math.atan2(gy, gx)
     lx = xg - x0
     ly = yg - y0
-    length = math.hypot(lx, ly)
+    length = math.sqrt(lx * lx + ly * ly)
     if length > 0.0:
         # d_goal * sin(phi - theta_0) = cross(u, p_g - p) with u the unit start->goal vector.
         d_dev = (lx * gy - ly * gx) / length
@@ -99,46 +128,45 @@ def goal_geometry(
     return d_goal, wrap_deg(math.degrees(phi)), d_dev
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def relative_geometry(
     xa: float,
     ya: float,
-    psia: float,
-    va: float,
+    vxa: float,
+    vya: float,
     xt: float,
     yt: float,
-    psit: float,
-    vt: float,
+    vxt: float,
+    vyt: float,
 ) -> tuple[float, float, float]:
     """Separation, miss distance and closing speed of aircraft a with respect to intruder t.
+
+    Args:
+        xa, ya, xt, yt: positions (m).
+        vxa, vya, vxt, vyt: velocities (m/s), ``V (cos psi, sin psi)`` (eqs. 1-2).
 
     Returns:
         d_sep (m): eq. 8, ``|p_a - p_t|``.
         d_cpa (m): eq. 14, ``d_sep sin(phi_t - phi_at)``, with eq. 13 read as arctan2 (NOTES.md),
             computed as the equivalent cross product ``(V_at x r) / |V_at|``, r = p_t - p_a.
             Its magnitude is the miss distance of the straight-line relative motion; it is
-            positive when the intruder will pass on the left of a's relative track. With no
-            relative motion (V_at = 0) the separation never changes and d_cpa = d_sep.
+            positive when the intruder will pass on the left of a's relative track, and the same
+            seen from either aircraft. With no relative motion (V_at = 0) the separation never
+            changes and d_cpa = d_sep.
         v_closing (m/s): eq. 15, ``(v_a - v_t) . (p_a - p_t) / d_sep``; negative while closing.
     """
     rx = xt - xa
     ry = yt - ya
-    d_sep = math.hypot(rx, ry)
-    vx = va * math.cos(psia) - vt * math.cos(psit)  # eq. 12
-    vy = va * math.sin(psia) - vt * math.sin(psit)
-    v_rel = math.hypot(vx, vy)
-    if v_rel > 1e-12:
-        d_cpa = (vx * ry - vy * rx) / v_rel
-    else:
-        d_cpa = d_sep
-    if d_sep > 0.0:
-        v_closing = -(vx * rx + vy * ry) / d_sep
-    else:
-        v_closing = 0.0
+    d_sep = math.sqrt(rx * rx + ry * ry)
+    vx = vxa - vxt  # eq. 12
+    vy = vya - vyt
+    v_rel = math.sqrt(vx * vx + vy * vy)
+    d_cpa = (vx * ry - vy * rx) / v_rel if v_rel > 1e-12 else d_sep
+    v_closing = -(vx * rx + vy * ry) / d_sep if d_sep > 0.0 else 0.0
     return d_sep, d_cpa, v_closing
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def min_distance_in_step(
     ax0: float,
     ay0: float,
@@ -162,4 +190,6 @@ def min_distance_in_step(
     if dd > 0.0:
         s = -(rx0 * drx + ry0 * dry) / dd
         s = min(1.0, max(0.0, s))
-    return math.hypot(rx0 + s * drx, ry0 + s * dry)
+    ex = rx0 + s * drx
+    ey = ry0 + s * dry
+    return math.sqrt(ex * ex + ey * ey)

@@ -81,7 +81,9 @@ def policy_class(name: str) -> type[Policy]:
         try:
             module = importlib.import_module(module_name)
         except ImportError as exc:
-            raise ValueError(f"policy {name!r}: cannot import module {module_name!r} ({exc})") from exc
+            raise ValueError(
+                f"policy {name!r}: cannot import module {module_name!r} ({exc})"
+            ) from exc
         cls = getattr(module, cls_name, None)
         if cls is None:
             raise ValueError(f"policy {name!r}: module {module_name!r} has no {cls_name!r}")

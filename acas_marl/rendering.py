@@ -24,9 +24,7 @@ class Renderer:
             import matplotlib
             from matplotlib.figure import Figure
         except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
-            raise ImportError(
-                "rendering needs matplotlib: pip install matplotlib"
-            ) from exc
+            raise ImportError("rendering needs matplotlib: pip install matplotlib") from exc
         self.scenario = scenario
         self.mode = mode
         a = scenario.airspace
@@ -36,6 +34,7 @@ class Renderer:
         aspect = (self.ylim[1] - self.ylim[0]) / (self.xlim[1] - self.xlim[0])
         dpi = 100
         size = (width_px / dpi, width_px * aspect / dpi)
+        self._plt: Any = None
         if mode == "human":
             import matplotlib.pyplot as plt
 
@@ -44,7 +43,6 @@ class Renderer:
         else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-            self._plt = None
             self.fig = Figure(figsize=size, dpi=dpi)
             FigureCanvasAgg(self.fig)
         del matplotlib
@@ -79,15 +77,25 @@ class Renderer:
             ax.add_patch(Circle((x, y), ac.r_collision, fc=face, ec=colour, alpha=0.8, lw=1.5))
             length = 2.0 * ac.r_collision
             ax.arrow(
-                x, y, length * math.cos(psi), length * math.sin(psi),
-                width=0.6, head_width=4.0, color=colour, length_includes_head=True,
+                x,
+                y,
+                length * math.cos(psi),
+                length * math.sin(psi),
+                width=0.6,
+                head_width=4.0,
+                color=colour,
+                length_includes_head=True,
             )
             label = names[i] + ("" if st == ACTIVE else f" ({_OUTCOME.get(st, '')})")
             ax.text(x + ac.r_collision, y + ac.r_collision, label, fontsize=8, color=colour)
         t = float(core.steps[0]) * self.scenario.dt
         ax.text(
-            self.xlim[0] + 4, self.ylim[1] - 4, f"t = {t:5.2f} s", fontsize=10,
-            va="top", family="monospace",
+            self.xlim[0] + 4,
+            self.ylim[1] - 4,
+            f"t = {t:5.2f} s",
+            fontsize=10,
+            va="top",
+            family="monospace",
         )
         if self.mode == "human":
             assert self._plt is not None

@@ -57,10 +57,39 @@ class StartState:
 
 
 @dataclass(frozen=True)
+class RelativeStart:
+    """A start placed by the encounter it makes with an earlier aircraft, ``reference``.
+
+    The reference aircraft's nominal track is the straight line from its drawn start along its
+    drawn heading. This aircraft flies heading ``psi_ref + approach_angle`` (180 deg: head-on,
+    90 deg: crossing from the reference's right to its left, 0 deg: same heading) and starts where
+    the straight-line motion of both brings it to its closest point of approach with the
+    reference after ``t_cpa`` seconds, at the signed miss distance ``d_cpa`` (m; the sign of
+    eq. 14 as computed by :func:`acas_marl.physics.relative_geometry` from the reference's side:
+    positive when this aircraft passes on the left of the reference's relative track).
+
+    A draw that puts the aircraft outside the airspace, or within the sum of the collision
+    radii of an aircraft placed before it, is redrawn (``t_cpa``, ``d_cpa``, ``approach_angle``
+    again, up to ``MAX_TRIES`` times), so the encounters are those of the ranges that fit.
+    """
+
+    reference: str
+    t_cpa: Value
+    d_cpa: Value
+    approach_angle: Value
+
+    #: Draws of one relative start before :meth:`Scenario.sample_encounter` gives up.
+    MAX_TRIES = 1000
+
+
+StartOption = StartState | RelativeStart
+
+
+@dataclass(frozen=True)
 class StartChoice:
     """One of several start states, chosen with ``weights`` (equal when omitted)."""
 
-    options: tuple[StartState, ...]
+    options: tuple[StartOption, ...]
     weights: tuple[float, ...] | None = None
 
 
@@ -84,13 +113,14 @@ class AircraftSpec:
         speed: constant airspeed V (m/s).
         a_lat_max: lateral-acceleration limit (m/s^2); the action in [-1, 1] scales to it.
         r_collision: collision radius (m); two aircraft collide when closer than the sum.
-        start: start state, or a choice among start states.
+        start: start state, a start relative to an earlier aircraft's track, or a choice
+            among them.
         goal: waypoint, or ``None`` for an aircraft that only flies (the paper's traffic).
     """
 
     name: str
     control: str
-    start: StartState | StartChoice
+    start: StartState | RelativeStart | StartChoice
     speed: float = 40.0
     a_lat_max: float = 4.0 * G0
     r_collision: float = 9.6
@@ -206,8 +236,13 @@ class Scenario:
         """Draw initial states, shape ``(n_aircraft, 3)``: x (m), y (m), psi (deg in [0, 360)).
 
         Draw order is fixed: aircraft in order; for each, the choice index (if a choice), then
-        x, y, psi (fixed values draw nothing). Changing it changes every encounter, so it is part
-        of the environment's version.
+        x, y, psi (fixed values draw nothing), or for a :class:`RelativeStart` t_cpa, d_cpa,
+        approach_angle (repeated while a draw is rejected). Changing it changes every encounter,
+        so it is part of the environment's version.
+
+        Raises:
+            ValueError: a :class:`RelativeStart` found no acceptable start in
+                ``RelativeStart.MAX_TRIES`` draws, or names an aircraft that is not before it.
         """
         out = np.empty((len(self.aircraft), 3))
         for i, ac in enumerate(self.aircraft):
@@ -220,17 +255,60 @@ class Scenario:
                     w = np.asarray(start.weights, dtype=float)
                     k = int(rng.choice(n, p=w / w.sum()))
                 start = start.options[k]
+            if isinstance(start, RelativeStart):
+                out[i] = self._relative_start(i, start, out, rng)
+                continue
             x = _draw(start.x, rng)
             y = _draw(start.y, rng)
             psi = _draw(start.psi, rng)
             if start.psi_relative_to_goal:
                 if ac.goal is None:
-                    raise ValueError(
-                        f"aircraft {ac.name!r}: psi_relative_to_goal needs a goal"
-                    )
+                    raise ValueError(f"aircraft {ac.name!r}: psi_relative_to_goal needs a goal")
                 psi += math.degrees(math.atan2(ac.goal.y - y, ac.goal.x - x))
             out[i] = (x, y, psi % 360.0)
         return out
+
+    def _relative_start(
+        self, i: int, start: RelativeStart, placed: np.ndarray, rng: np.random.Generator
+    ) -> tuple[float, float, float]:
+        ac = self.aircraft[i]
+        j = self.index(start.reference)
+        if j >= i:
+            raise ValueError(
+                f"aircraft {ac.name!r}: relative_to {start.reference!r} must name an aircraft "
+                "listed before it"
+            )
+        xr, yr, psir = (float(v) for v in placed[j])
+        vr = self.aircraft[j].speed
+        vrx, vry = vr * math.cos(math.radians(psir)), vr * math.sin(math.radians(psir))
+        w, h = self.airspace.width, self.airspace.height
+        for _ in range(RelativeStart.MAX_TRIES):
+            t_cpa = _draw(start.t_cpa, rng)
+            d_cpa = _draw(start.d_cpa, rng)
+            psi = (psir + _draw(start.approach_angle, rng)) % 360.0
+            vx, vy = ac.speed * math.cos(math.radians(psi)), ac.speed * math.sin(math.radians(psi))
+            ux, uy = vrx - vx, vry - vy  # reference's velocity relative to this aircraft
+            v_rel = math.hypot(ux, uy)
+            if v_rel < 1e-9:
+                continue
+            ux, uy = ux / v_rel, uy / v_rel
+            # at the CPA, p - p_ref is d_cpa times the left normal of the relative velocity
+            x = xr + d_cpa * -uy + (vrx - vx) * t_cpa
+            y = yr + d_cpa * ux + (vry - vy) * t_cpa
+            if not (0.0 <= x <= w and 0.0 <= y <= h):
+                continue
+            if any(
+                math.hypot(x - placed[k, 0], y - placed[k, 1])
+                < ac.r_collision + self.aircraft[k].r_collision
+                for k in range(i)
+            ):
+                continue
+            return x, y, psi
+        raise ValueError(
+            f"aircraft {ac.name!r}: no start relative to {start.reference!r} inside the airspace "
+            f"and clear of the other aircraft in {RelativeStart.MAX_TRIES} draws; widen or move "
+            "the t_cpa, d_cpa and approach_angle ranges"
+        )
 
 
 def paper() -> Scenario:

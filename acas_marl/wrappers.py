@@ -32,8 +32,10 @@ class ScriptedAgents(BaseParallelWrapper):
             policies = scenario_policies(base.scenario)
         unknown = [a for a in policies if a not in env.possible_agents]
         if unknown:
-            raise KeyError(f"policies given for unknown agent(s) {unknown}; "
-                           f"the agents are {env.possible_agents}")
+            raise KeyError(
+                f"policies given for unknown agent(s) {unknown}; "
+                f"the agents are {env.possible_agents}"
+            )
         self.policies = dict(policies)
         self._base = base
         self.possible_agents = [a for a in env.possible_agents if a not in self.policies]
@@ -64,7 +66,10 @@ class ScriptedAgents(BaseParallelWrapper):
         self.agents = [a for a in self.env.agents if a not in self.policies]
         self.scripted_infos = {a: infos[a] for a in self.policies if a in infos}
         return (
-            self._split(obs), self._split(rew), self._split(term), self._split(trunc),
+            self._split(obs),
+            self._split(rew),
+            self._split(term),
+            self._split(trunc),
             self._split(infos),
         )
 

@@ -1,0 +1,174 @@
+"""One core for every consumer: single encounter vs batch, and JIT vs plain Python."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from gymnasium.utils import seeding
+
+import acas_marl
+from acas_marl.core import ACTIVE, OUTCOME_NAMES, Core
+
+SEEDS = list(range(1000))
+
+
+def _ownship_action(t: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """A deterministic, encounter-dependent manoeuvre (so the test exercises turning)."""
+    return np.sin(3.0 * t + seed) * ((seed % 3) - 1)
+
+
+def _single(seed: int) -> dict:
+    env = acas_marl.parallel_env()
+    obs, infos = env.reset(seed=seed)
+    obs_trace = [obs["ownship"].copy()]
+    rewards = []
+    while env.agents:
+        t = infos["ownship"]["t"]
+        a = float(_ownship_action(np.array(t), np.array(seed)))
+        obs, rew, _, _, infos = env.step({"ownship": np.array([a]), "traffic_0": np.zeros(1)})
+        obs_trace.append(obs["ownship"].copy())
+        rewards.append(rew["ownship"])
+    return {
+        "outcome": infos["ownship"]["outcome"],
+        "steps": len(rewards),
+        "obs": np.array(obs_trace),
+        "rewards": np.array(rewards),
+        "x": infos["ownship"]["x"],
+    }
+
+
+def _batch(seeds: list[int]) -> list[dict]:
+    sc = acas_marl.paper()
+    core = Core(sc, len(seeds))
+    init = np.stack([sc.sample_encounter(seeding.np_random(s)[0]) for s in seeds])
+    core.reset(init)
+    seed_arr = np.array(seeds, dtype=float)
+    traces: list[list[np.ndarray]] = [[core.obs[e, 0].copy()] for e in range(len(seeds))]
+    rewards: list[list[float]] = [[] for _ in seeds]
+    outcome = [None] * len(seeds)
+    x = [0.0] * len(seeds)
+    actions = np.zeros((len(seeds), 2))
+    while not core.done.all():
+        live = core.status[:, 0] == ACTIVE
+        actions[:, 0] = _ownship_action(core.O[:, 0, 0], seed_arr)
+        core.step(actions)
+        for e in np.flatnonzero(live):
+            traces[e].append(core.obs[e, 0].copy())
+            rewards[e].append(float(core.O[e, 0, 17]))
+            if core.status[e, 0] != ACTIVE:
+                outcome[e] = OUTCOME_NAMES[int(core.status[e, 0])]
+                x[e] = float(core.O[e, 0, 1])
+    return [
+        {
+            "outcome": outcome[e],
+            "steps": len(rewards[e]),
+            "obs": np.array(traces[e]),
+            "rewards": np.array(rewards[e]),
+            "x": x[e],
+        }
+        for e in range(len(seeds))
+    ]
+
+
+def test_single_encounter_and_batch_of_1000_give_identical_episodes():
+    batch = _batch(SEEDS)
+    outcomes = set()
+    for seed, b in zip(SEEDS, batch, strict=True):
+        s = _single(seed)
+        assert s["outcome"] == b["outcome"], seed
+        assert s["steps"] == b["steps"], seed
+        assert np.array_equal(s["obs"], b["obs"]), seed
+        assert np.array_equal(s["rewards"], b["rewards"]), seed
+        assert s["x"] == b["x"], seed
+        outcomes.add(s["outcome"])
+    assert outcomes >= {"goal", "collision"}  # both kinds of episode were compared
+
+
+_NO_JIT_SCRIPT = r"""
+import json, numpy as np, acas_marl
+out = []
+for seed in (0, 1, 2):
+    env = acas_marl.parallel_env()
+    obs, infos = env.reset(seed=seed)
+    k = 0
+    while env.agents:
+        a = np.array([np.sin(0.05 * k)])
+        obs, rew, term, trunc, infos = env.step({"ownship": a, "traffic_0": np.zeros(1)})
+        k += 1
+    out.append([k, infos["ownship"]["outcome"], infos["ownship"]["x"], infos["ownship"]["y"],
+                rew["ownship"], float(obs["ownship"].sum())])
+print(json.dumps(out))
+"""
+
+
+def _run(no_jit: bool) -> list:
+    env = dict(os.environ)
+    if no_jit:
+        env["NUMBA_DISABLE_JIT"] = "1"
+    else:
+        env.pop("NUMBA_DISABLE_JIT", None)
+    res = subprocess.run(
+        [sys.executable, "-c", _NO_JIT_SCRIPT], env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_plain_python_core_matches_the_compiled_one():
+    """With NUMBA_DISABLE_JIT=1 the same source runs as Python and gives the same episodes."""
+    jit, plain = _run(False), _run(True)
+    for a, b in zip(jit, plain, strict=True):
+        assert a[:2] == b[:2]
+        assert a[2:] == pytest.approx(b[2:], rel=1e-9, abs=1e-9)
+
+
+def test_paper_baseline_statistics():
+    """Both aircraft straight on the paper's encounter model: goal episodes about 250 m / 6.3 s,
+    collisions about 150 m / 4 s (paper, Fig. 10)."""
+    env = acas_marl.parallel_env()
+    times: dict[str, list[float]] = {"goal": [], "collision": [], "timeout": []}
+    for seed in range(300):
+        env.reset(seed=10_000 + seed)
+        while env.agents:
+            _, _, _, _, infos = env.step({a: np.zeros(1) for a in env.agents})
+            if "ownship" in infos:
+                last = infos["ownship"]
+        times[last["outcome"]].append(last["t"])
+    assert not times["timeout"]
+    goal_t, col_t = np.array(times["goal"]), np.array(times["collision"])
+    assert 0.6 < len(goal_t) / 300 < 0.9 and len(col_t) > 20
+    assert goal_t.mean() == pytest.approx(6.3, abs=0.1)
+    assert goal_t.mean() * 40.0 == pytest.approx(250.0, abs=6.0)
+    assert col_t.mean() == pytest.approx(4.0, abs=0.25)
+    assert col_t.mean() * 40.0 == pytest.approx(150.0, abs=10.0)
+
+
+def test_core_rejects_bad_shapes():
+    core = Core(acas_marl.paper(), 2)
+    with pytest.raises(ValueError, match="init must have shape"):
+        core.reset(np.zeros((1, 2, 3)))
+    with pytest.raises(ValueError, match="n_encounters"):
+        Core(acas_marl.paper(), 0)
+
+
+def test_accumulators_path_length_and_min_separation():
+    sc = acas_marl.paper()
+    core = Core(sc, 1)
+    core.reset(sc.sample_encounter(seeding.np_random(4)[0])[None])
+    while not core.done.all():
+        core.step(np.zeros((1, 2)))
+    acc = dict(
+        zip(
+            ("path", "min_sep", "min_cpa", "t_threat", "cost", "ret", "t_end"),
+            core.accumulators()[0, 0],
+            strict=True,
+        )
+    )
+    assert acc["path"] == pytest.approx(40.0 * acc["t_end"])
+    assert acc["min_sep"] <= core.O[0, 0, 7]
+    assert 0.0 < acc["t_threat"] <= acc["t_end"]
+    assert json.dumps(float(acc["ret"]))
