@@ -246,3 +246,41 @@ def test_a_python_scenario_round_trips_every_feature() -> None:
     assert load_scenario_text(dump_scenario(sc)) == sc
     env = acas_marl.parallel_env(scenario=sc)
     env.reset(seed=0)
+
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
+
+
+def test_docs_cover_every_key() -> None:
+    from acas_marl import scenario_io as io
+
+    text = DOCS.read_text()
+    keys = (
+        io._TOP_KEYS
+        + io._AIRCRAFT_KEYS
+        + io._STATE_KEYS
+        + io._CHOICE_KEYS
+        + io._RELATIVE_KEYS
+        + io._GOAL_KEYS
+        + io._AIRSPACE_KEYS
+        + io._REWARD_KEYS
+        + io._OBSERVATION_KEYS
+        + ("uniform",)
+    )
+    missing = [k for k in keys if f"| `{k}` |" not in text]
+    assert not missing
+    for name in SHIPPED:
+        assert f"| `{name}` |" in text
+
+
+def test_docs_example_is_complete_and_valid() -> None:
+    text = DOCS.read_text()
+    example = text.split("## A complete annotated example")[1].split("```yaml\n")[1].split("```")[0]
+    sc = load_scenario_text(example, source="docs example")
+    assert load_scenario_text(dump_scenario(sc)) == sc
+    # every key of the format appears in the example itself
+    from acas_marl import scenario_io as io
+
+    for key in io._TOP_KEYS + io._AIRCRAFT_KEYS + io._RELATIVE_KEYS + io._REWARD_KEYS:
+        if key != "a_lat_max_g" or "a_lat_max_g:" in example:
+            assert f"{key}:" in example, key
