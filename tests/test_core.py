@@ -12,25 +12,30 @@ import pytest
 from gymnasium.utils import seeding
 
 import acas_marl
-from acas_marl.core import ACTIVE, OUTCOME_NAMES, Core
+from acas_marl.core import ACTIVE, O_D_SEP, O_REWARD, O_X, OUTCOME_NAMES, Core
 
 SEEDS = list(range(1000))
 
 
-def _ownship_action(t: np.ndarray, seed: np.ndarray) -> np.ndarray:
-    """A deterministic, encounter-dependent manoeuvre (so the test exercises turning)."""
-    return np.sin(3.0 * t + seed) * ((seed % 3) - 1)
+#: Deterministic, encounter-dependent manoeuvres (row = seed % 7, column = step), looked up by
+#: both paths so that they feed the core bit-identical actions and the test exercises turning.
+_ACTIONS = np.sin(0.03 * np.arange(1001)[None, :] * np.arange(1, 8)[:, None]) * (
+    np.arange(7)[:, None] % 3 - 1
+)
+
+
+_ENV = acas_marl.parallel_env()
 
 
 def _single(seed: int) -> dict:
-    env = acas_marl.parallel_env()
+    env = _ENV  # reset(seed=...) reseeds: a used env behaves as a new one
     obs, infos = env.reset(seed=seed)
+    zero = np.zeros(1)
     obs_trace = [obs["ownship"].copy()]
     rewards = []
     while env.agents:
-        t = infos["ownship"]["t"]
-        a = float(_ownship_action(np.array(t), np.array(seed)))
-        obs, rew, _, _, infos = env.step({"ownship": np.array([a]), "traffic_0": np.zeros(1)})
+        a = _ACTIONS[seed % 7, len(rewards) : len(rewards) + 1]
+        obs, rew, _, _, infos = env.step({"ownship": a, "traffic_0": zero})
         obs_trace.append(obs["ownship"].copy())
         rewards.append(rew["ownship"])
     return {
@@ -47,29 +52,25 @@ def _batch(seeds: list[int]) -> list[dict]:
     core = Core(sc, len(seeds))
     init = np.stack([sc.sample_encounter(seeding.np_random(s)[0]) for s in seeds])
     core.reset(init)
-    seed_arr = np.array(seeds, dtype=float)
-    traces: list[list[np.ndarray]] = [[core.obs[e, 0].copy()] for e in range(len(seeds))]
-    rewards: list[list[float]] = [[] for _ in seeds]
-    outcome = [None] * len(seeds)
-    x = [0.0] * len(seeds)
+    rows = np.array(seeds) % 7
+    obs = [core.obs[:, 0].copy()]
+    rewards, live_steps = [], []
     actions = np.zeros((len(seeds), 2))
     while not core.done.all():
-        live = core.status[:, 0] == ACTIVE
-        actions[:, 0] = _ownship_action(core.O[:, 0, 0], seed_arr)
+        live_steps.append(core.status[:, 0] == ACTIVE)
+        actions[:, 0] = _ACTIONS[rows, len(rewards)]
         core.step(actions)
-        for e in np.flatnonzero(live):
-            traces[e].append(core.obs[e, 0].copy())
-            rewards[e].append(float(core.O[e, 0, 17]))
-            if core.status[e, 0] != ACTIVE:
-                outcome[e] = OUTCOME_NAMES[int(core.status[e, 0])]
-                x[e] = float(core.O[e, 0, 1])
+        obs.append(core.obs[:, 0].copy())
+        rewards.append(core.O[:, 0, O_REWARD].copy())
+    obs_a, rew_a = np.stack(obs), np.stack(rewards)
+    steps = np.stack(live_steps).sum(axis=0)  # an aircraft stays finished once it finishes
     return [
         {
-            "outcome": outcome[e],
-            "steps": len(rewards[e]),
-            "obs": np.array(traces[e]),
-            "rewards": np.array(rewards[e]),
-            "x": x[e],
+            "outcome": OUTCOME_NAMES[int(core.status[e, 0])],
+            "steps": int(steps[e]),
+            "obs": obs_a[: steps[e] + 1, e],
+            "rewards": rew_a[: steps[e], e],
+            "x": float(core.O[e, 0, O_X]),
         }
         for e in range(len(seeds))
     ]
@@ -169,6 +170,6 @@ def test_accumulators_path_length_and_min_separation():
         )
     )
     assert acc["path"] == pytest.approx(40.0 * acc["t_end"])
-    assert acc["min_sep"] <= core.O[0, 0, 7]
+    assert acc["min_sep"] <= core.O[0, 0, O_D_SEP]
     assert 0.0 < acc["t_threat"] <= acc["t_end"]
     assert json.dumps(float(acc["ret"]))
