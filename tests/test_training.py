@@ -1,0 +1,227 @@
+"""``acas-marl train`` with tiny budgets: run directory, hyperparameter files, errors, resume and
+interruption (the best model must stay loadable)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from acas_marl import training
+from acas_marl.errors import UserError
+from acas_marl.gym_env import ENV_ID
+
+#: PPO collects n_steps per env before it checks the budget: small rollouts for tiny runs.
+TINY_HP = Path(__file__).with_name("tiny_ppo.yaml")
+TINY = ["--steps", "512", "--eval-freq", "256", "--eval-episodes", "2", "--checkpoint-freq",
+        "256", "--no-progress", "--hyperparams", str(TINY_HP)]
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    training.add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def _train(argv: list[str]) -> int:
+    return training.run(_parse(argv))
+
+
+def _cli(argv: list[str], **kw: object) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "acas_marl.cli", *argv], capture_output=True,
+                          text=True, timeout=300, **kw)  # type: ignore[call-overload]
+
+
+def test_cli_smoke_run_directory(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = _cli(["train", *TINY, "--seed", "3", "--out", str(out)])
+    assert proc.returncode == 0, proc.stderr
+    config = json.loads((out / "config.json").read_text())
+    assert config["seed"] == 3 and config["steps"] == 512 and config["n_envs"] == 1
+    assert config["scenario"] == "paper" and config["env_id"] == ENV_ID
+    assert "train" in config["command"] and "--seed 3" in config["command"]
+    for pkg in ("python", "acas_marl", "stable-baselines3", "torch", "gymnasium", "pettingzoo",
+                "numpy"):
+        assert config["versions"][pkg]
+    assert (out / config["scenario_file"]).exists()
+    rows = list(csv.DictReader((out / "evaluations.csv").open()))
+    assert [int(r["timesteps"]) for r in rows] == [256, 512]
+    for r in rows:
+        assert int(r["goal"]) + int(r["collision"]) + int(r["timeout"]) == 2
+    assert list(out.glob("tb/*/events.out.tfevents.*"))
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == [
+        "ckpt_000000256.zip", "ckpt_000000512.zip"]
+    from stable_baselines3 import PPO
+
+    for name in ("best_model.zip", "final_model.zip"):
+        model = PPO.load(out / name, device="cpu")
+        assert model.observation_space.shape == (8,)
+    summary = json.loads((out / "train_summary.json").read_text())
+    assert summary["timesteps"] == 512 and summary["complete"]
+
+
+def test_same_seed_same_evaluations(tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert _train([*TINY, "--steps", "256", "--seed", "5", "--out", str(a)]) == 0
+    assert _train([*TINY, "--steps", "256", "--seed", "5", "--out", str(b)]) == 0
+    rows_a = (a / "evaluations.csv").read_text()
+    assert rows_a == (b / "evaluations.csv").read_text()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--steps", "0"], "--steps"),
+        (["--n-envs", "0"], "--n-envs"),
+        (["--seed", "-1"], "--seed"),
+        (["--seed", str(10**9)], "--seed"),
+        (["--threads", "0"], "--threads"),
+        (["--hyperparams", "/nonexistent/hp.yaml"], "cannot read"),
+        (["--scenario", "no_such_scenario"], "no_such_scenario"),
+    ],
+)
+def test_bad_options_are_user_errors(tmp_path: Path, argv: list[str], message: str) -> None:
+    with pytest.raises(UserError, match=message):
+        _train([*TINY, *argv, "--out", str(tmp_path / "r")])
+
+
+def test_bad_option_exits_2(tmp_path: Path) -> None:
+    proc = _cli(["train", "--steps", "-5", "--out", str(tmp_path / "r")])
+    assert proc.returncode == 2
+    assert "--steps" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "hp.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_hyperparams_zoo_style_and_flat(tmp_path: Path) -> None:
+    zoo = _write(tmp_path, f"""
+{ENV_ID}:
+  n_timesteps: !!float 2e5
+  n_envs: 4
+  policy: MlpPolicy
+  learning_rate: lin_3e-4
+  n_steps: 512
+  gamma: 0.995
+  policy_kwargs:
+    net_arch: {{pi: [32, 32], vf: [64, 64]}}
+    activation_fn: relu
+  env_kwargs:
+    observation: {{heading_encoding: sincos}}
+other/Env-v0:
+  n_steps: 7
+""")
+    hp = training.load_hyperparams(zoo)
+    assert hp["n_envs"] == 4 and hp["n_steps"] == 512
+    kw = training.ppo_kwargs(hp)
+    assert kw["learning_rate"](1.0) == pytest.approx(3e-4)
+    assert kw["learning_rate"](0.5) == pytest.approx(1.5e-4)
+    import torch.nn as nn
+
+    assert kw["policy_kwargs"]["activation_fn"] is nn.ReLU
+    assert kw["policy_kwargs"]["net_arch"] == {"pi": [32, 32], "vf": [64, 64]}
+    settings = training._resolve_settings(_parse(["--hyperparams", str(zoo)]))
+    assert settings["steps"] == 200_000 and settings["n_envs"] == 4
+    assert settings["scenario"].observation.heading_encoding == "sincos"
+    # options win over the file
+    settings = training._resolve_settings(_parse(["--hyperparams", str(zoo), "--n-envs", "2"]))
+    assert settings["n_envs"] == 2
+    flat = _write(tmp_path, "n_steps: 256\nbatch_size: 32\nent_coef: 0.01\n")
+    assert training.ppo_kwargs(training.load_hyperparams(flat)) == {
+        "n_steps": 256, "batch_size": 32, "ent_coef": 0.01}
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("n_stepz: 5\n", "unknown key"),
+        ("policy_kwargs: 'dict(net_arch=[64])'\n", "mapping"),
+        ("policy_kwargs: {activation_fn: 'nn.Tanh'}\n", "activation_fn"),
+        ("policy_kwargs: {activation_fn: __import__}\n", "activation_fn"),
+        ("policy_kwargs: {net_arch: [64, -1]}\n", "net_arch"),
+        ("learning_rate: 'lambda p: p'\n", "learning_rate"),
+        ("n_steps: 1.5\n", "n_steps"),
+        ("policy: CnnPolicy\n", "MlpPolicy"),
+        ("env_kwargs: {observation: {heading: sincos}}\n", "heading"),
+        ("- 1\n- 2\n", "mapping"),
+        ("a: [1\n", "YAML"),
+    ],
+)
+def test_bad_hyperparams(tmp_path: Path, text: str, message: str) -> None:
+    path = _write(tmp_path, text)
+    with pytest.raises(UserError, match=message):
+        training._resolve_settings(_parse(["--hyperparams", str(path)]))
+
+
+def test_resume_keeps_timestep_count(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert _train([*TINY, "--steps", "256", "--out", str(out)]) == 0
+    with pytest.raises(UserError, match="already holds a run"):
+        _train([*TINY, "--out", str(out)])
+    with pytest.raises(UserError, match="drop --seed"):
+        _train(["--resume", str(out), "--seed", "1"])
+    assert _train(["--resume", str(out), "--steps", "512", "--no-progress"]) == 0
+    from stable_baselines3 import PPO
+
+    assert PPO.load(out / "final_model.zip", device="cpu").num_timesteps == 512
+    rows = list(csv.DictReader((out / "evaluations.csv").open()))
+    assert [int(r["timesteps"]) for r in rows] == [256, 512]
+    summary = json.loads((out / "train_summary.json").read_text())
+    assert [s["end_timesteps"] for s in summary["segments"]] == [256, 512]
+    with pytest.raises(UserError, match="not a training run"):
+        _train(["--resume", str(tmp_path)])
+
+
+def test_batched_vec_env(tmp_path: Path) -> None:
+    pytest.importorskip("acas_marl.vec_env")
+    out = tmp_path / "run"
+    assert _train([*TINY, "--n-envs", "4", "--vec", "batched", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "evaluations.csv").open()))
+    assert int(rows[-1]["timesteps"]) >= 512
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_leaves_loadable_best_model(tmp_path: Path, sig: signal.Signals) -> None:
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "acas_marl.cli", "train", "--steps", "1000000", "--eval-freq",
+         "256", "--eval-episodes", "1", "--checkpoint-freq", "100000", "--no-progress",
+         "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "evaluations.csv").exists() or len(
+            (out / "evaluations.csv").read_text().splitlines()) < 3:
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "no evaluation within 120 s"
+            time.sleep(0.2)
+        os.kill(proc.pid, sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert signal.Signals(sig).name in err
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "best_model.zip", device="cpu")
+    assert model.observation_space.shape == (8,)
+    state = json.loads((out / "state.json").read_text())
+    assert state["segments"][-1]["interrupted"]
+    ckpt = out / state["last_checkpoint"]
+    assert PPO.load(ckpt, device="cpu").num_timesteps == state["timesteps"]
+    assert not list(out.glob(".*.tmp*"))  # no temporary files left behind
+    assert not (out / "final_model.zip").exists()
