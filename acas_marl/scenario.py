@@ -12,6 +12,7 @@ geometry of NOTES.md; ``scenarios/paper.yaml`` describes the same scenario as a 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -339,13 +340,13 @@ def paper() -> Scenario:
 BUILTIN: dict[str, Any] = {"paper": paper}
 
 
-def resolve_scenario(scenario: Scenario | str | None) -> Scenario:
+def resolve_scenario(scenario: Scenario | str | os.PathLike[str] | None) -> Scenario:
     """A :class:`Scenario` from an object, a built-in or shipped name, or a YAML path."""
     if scenario is None:
         return paper()
     if isinstance(scenario, Scenario):
         return scenario
-    if isinstance(scenario, str):
+    if isinstance(scenario, (str, os.PathLike)):
         from acas_marl.scenario_io import load_scenario
 
         return load_scenario(scenario)

@@ -18,6 +18,7 @@ was expected. :func:`validate_scenario` applies the same checks to a scenario bu
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import os
 from collections.abc import Iterable, Mapping
@@ -704,11 +705,19 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
     if not path.is_file():
         what = "is a directory" if path.is_dir() else "not found"
         raise ScenarioError(f"{path}: scenario file {what}; expected a YAML file")
+    stat = path.stat()
+    return _load_file(str(path), str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _load_file(source: str, resolved: str, mtime_ns: int, size: int) -> Scenario:
+    # Scenarios are immutable, so a file unchanged since the last load (same resolved path,
+    # modification time and size) gives the same scenario: envs made in a loop parse it once.
     try:
-        text = path.read_text(encoding="utf-8")
+        text = Path(resolved).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read the scenario file ({exc})") from None
-    return load_scenario_text(text, source=str(path), default_name=path.stem)
+        raise ScenarioError(f"{source}: cannot read the scenario file ({exc})") from None
+    return load_scenario_text(text, source=source, default_name=Path(source).stem)
 
 
 # --- dumping: typed scenario -> YAML ----------------------------------------------------------

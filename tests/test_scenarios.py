@@ -284,3 +284,17 @@ def test_docs_example_is_complete_and_valid() -> None:
     for key in io._TOP_KEYS + io._AIRCRAFT_KEYS + io._RELATIVE_KEYS + io._REWARD_KEYS:
         if key != "a_lat_max_g" or "a_lat_max_g:" in example:
             assert f"{key}:" in example, key
+
+
+def test_a_path_object_and_an_edited_file(tmp_path: Path) -> None:
+    import os
+
+    path = tmp_path / "mine.yaml"
+    save_scenario(load_scenario("head_on"), path)
+    env = acas_marl.parallel_env(scenario=path)
+    assert env.scenario == load_scenario("head_on")
+    text = path.read_text().replace("t_episode: 10.0", "t_episode: 5.0")
+    path.write_text(text)
+    st = path.stat()
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert load_scenario(path).t_episode == 5.0
