@@ -1,0 +1,273 @@
+"""The batched Monte-Carlo engine against the one-encounter path, and the evaluation numbers."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import acas_marl
+from acas_marl.core import A_MIN_DSEP, A_PATH, COLLISION, GOAL, TIMEOUT
+from acas_marl.errors import UserError
+from acas_marl.evaluation import (
+    SB3Controller,
+    baseline_controllers,
+    encounters,
+    load_policy,
+    policy_controllers,
+    run_batched,
+    run_reference,
+)
+from acas_marl.scenario import paper
+from acas_marl.seeding import eval_seeds
+from acas_marl.stats import clopper_pearson, rate_ratio_interval
+
+MIN_DSEP = A_MIN_DSEP - A_PATH
+
+
+@pytest.fixture(scope="module")
+def ppo_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An untrained PPO (seed 0) whose action head is scaled by 30 so that it steers hard:
+    on the paper's encounters it reaches the goal, collides and times out (about 55/53/92 of
+    200), so the identity tests cover every outcome and a policy far from straight flight."""
+    import gymnasium
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    env = gymnasium.make("acas_marl/Acas2D-v0", scenario="paper")
+    model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    with torch.no_grad():
+        model.policy.action_net.weight.mul_(30.0)
+    path = tmp_path_factory.mktemp("ppo") / "model.zip"
+    model.save(path)
+    return path
+
+
+def _assert_identical(batched: Any, reference: Any, exact: bool) -> None:
+    np.testing.assert_array_equal(batched.seeds, reference.seeds)
+    np.testing.assert_array_equal(batched.outcome, reference.outcome)
+    np.testing.assert_array_equal(batched.steps, reference.steps)
+    if exact:
+        np.testing.assert_array_equal(batched.acc, reference.acc)
+    else:
+        # the batched network sees 4096 rows, predict() one: float32 GEMM rounding differs by
+        # ~1e-9 in the action, which moves the aircraft by far less than a micrometre
+        np.testing.assert_allclose(
+            batched.acc[:, :, MIN_DSEP], reference.acc[:, :, MIN_DSEP], rtol=0, atol=1e-5
+        )
+        np.testing.assert_allclose(batched.acc, reference.acc, rtol=1e-6, atol=1e-4)
+
+
+def test_encounters_are_those_of_env_reset() -> None:
+    sc = paper()
+    seeds = eval_seeds(0, 20)
+    init = encounters(sc, seeds)
+    env = acas_marl.parallel_env(sc)
+    for k, s in enumerate(seeds.tolist()):
+        _, infos = env.reset(seed=s)
+        for i, a in enumerate(env.possible_agents):
+            assert (infos[a]["x"], infos[a]["y"]) == (init[k, i, 0], init[k, i, 1])
+            assert infos[a]["psi"] == pytest.approx(init[k, i, 2], abs=1e-9)
+
+
+def test_batched_equals_one_encounter_baseline_200_seeds() -> None:
+    sc = paper()
+    seeds = eval_seeds(0, 200)
+    ctrl = baseline_controllers(sc)
+    batched = run_batched(sc, seeds, ctrl, batch=4096)
+    reference = run_reference(sc, seeds, ctrl)
+    _assert_identical(batched, reference, exact=True)
+    # both outcomes occur, so the comparison covers goal and collision episodes
+    assert {GOAL, COLLISION} <= set(batched.outcome[:, 0].tolist())
+
+
+def test_batched_equals_one_encounter_ppo_200_seeds(ppo_path: Path) -> None:
+    sc = paper()
+    seeds = eval_seeds(1, 200)
+    ctrl = policy_controllers(sc, load_policy(ppo_path, sc))
+    # a batch smaller than the run exercises the replacement of finished encounters
+    batched = run_batched(sc, seeds, ctrl, batch=64)
+    reference = run_reference(sc, seeds, ctrl)
+    _assert_identical(batched, reference, exact=False)
+    assert {GOAL, COLLISION, TIMEOUT} <= set(batched.outcome[:, 0].tolist())
+    base = run_batched(sc, seeds, baseline_controllers(sc))
+    # the policy steers: its episodes differ from straight flight
+    assert np.mean(batched.outcome[:, 0] != base.outcome[:, 0]) > 0.2
+
+
+def test_batched_equals_model_predict_path(ppo_path: Path) -> None:
+    """The one-encounter path through SB3's own ``model.predict`` (fewer seeds: it is slow)."""
+    sc = paper()
+    seeds = eval_seeds(1, 30)
+    ctrl = policy_controllers(sc, load_policy(ppo_path, sc))
+    _assert_identical(
+        run_batched(sc, seeds, ctrl, batch=16), run_reference(sc, seeds, ctrl, use_predict=True),
+        exact=False,
+    )
+
+
+def test_batched_equals_pretrained_one_encounter_200_seeds() -> None:
+    pretrained = pytest.importorskip("acas_marl.pretrained")
+    try:
+        path = Path(pretrained.path())
+    except Exception as exc:  # not shipped yet
+        pytest.skip(f"no pretrained policy: {exc}")
+    if not path.is_file():
+        pytest.skip("no pretrained policy file")
+    from acas_marl.evaluation import _resolve_eval_scenario
+
+    sc, _ = _resolve_eval_scenario(None, path)
+    seeds = eval_seeds(2, 200)
+    ctrl = policy_controllers(sc, load_policy(path, sc))
+    _assert_identical(run_batched(sc, seeds, ctrl), run_reference(sc, seeds, ctrl), exact=False)
+
+
+def test_batch_size_does_not_change_results(ppo_path: Path) -> None:
+    sc = paper()
+    seeds = eval_seeds(3, 150)
+    ctrl = policy_controllers(sc, load_policy(ppo_path, sc))
+    a = run_batched(sc, seeds, ctrl, batch=150, record=5)
+    b = run_batched(sc, seeds, ctrl, batch=7, record=5)
+    np.testing.assert_array_equal(a.outcome, b.outcome)
+    np.testing.assert_array_equal(a.steps, b.steps)
+    np.testing.assert_allclose(a.acc, b.acc, rtol=1e-6, atol=1e-4)
+    assert a.trajectories is not None and b.trajectories is not None
+    np.testing.assert_allclose(a.trajectories, b.trajectories, atol=1e-3)
+
+
+def test_recorded_trajectories_match_env_and_traffic_is_common() -> None:
+    """Policy and baseline meet the same traffic: same seeds -> same traffic tracks."""
+    sc = paper()
+    seeds = eval_seeds(4, 6)
+    policy = policy_controllers(sc, _Weave())
+    res_p = run_batched(sc, seeds, policy, batch=4, record=6)
+    res_b = run_batched(sc, seeds, baseline_controllers(sc), batch=4, record=6)
+    tp, tb = res_p.trajectories, res_b.trajectories
+    assert tp is not None and tb is not None
+    for k in range(6):
+        n = int(min(res_p.steps[k], res_b.steps[k])) + 1
+        # traffic (aircraft 1) flies straight whatever the ownship does
+        np.testing.assert_array_equal(tp[k, :n, 1, 1:3], tb[k, :n, 1, 1:3])
+        assert np.abs(tp[k, :n, 0, 2] - tb[k, :n, 0, 2]).max() > 0.01
+    # the recorded ownship track is the one the env reports step by step
+    env = acas_marl.parallel_env(sc)
+    weave = _Weave()
+    obs, infos = env.reset(seed=int(seeds[0]))
+    xs = [infos["ownship"]["x"]]
+    while env.agents:
+        act = {a: np.zeros(1) for a in env.agents}
+        if "ownship" in env.agents:
+            act["ownship"] = weave.act(obs["ownship"][None], {})
+        obs, _, _, _, infos = env.step(act)
+        if "ownship" in infos:
+            xs.append(infos["ownship"]["x"])
+    assert len(xs) == res_p.steps[0] + 1
+    np.testing.assert_allclose(tp[0, : len(xs), 0, 1], xs, rtol=0, atol=1e-4)
+    assert np.all(np.isnan(tp[0, len(xs) :, 0, 1]))
+
+
+class _Weave:
+    """A scripted weave on the observation's time feature (deterministic, row-independent)."""
+
+    def act(self, obs: np.ndarray, info: Any) -> np.ndarray:
+        return np.sin(6.0 * obs[:, 0].astype(np.float64) * 10.0)
+
+
+def test_load_policy_errors(tmp_path: Path, ppo_path: Path) -> None:
+    with pytest.raises(UserError, match="does not exist"):
+        load_policy(tmp_path / "nope.zip")
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(UserError, match="not a loadable"):
+        load_policy(bad)
+    sincos = paper().with_overrides(
+        observation=acas_marl.scenario.ObservationParams(heading_encoding="sincos")
+    )
+    with pytest.raises(UserError, match="observations of size 8"):
+        load_policy(ppo_path, sincos)
+
+
+def test_sb3_controller_matches_predict(ppo_path: Path) -> None:
+    ctrl = load_policy(ppo_path, paper())
+    assert isinstance(ctrl, SB3Controller)
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(0, 1, (50, 8)).astype(np.float32)
+    batch = ctrl.act(obs)
+    one = np.array([ctrl.predict_one(o)[0] for o in obs])
+    np.testing.assert_allclose(batch, one, rtol=0, atol=1e-6)
+    assert np.all(np.abs(batch) <= 1.0)
+    assert batch.std() > 0.01
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_evaluate_cli_summary_recomputed_from_csv(tmp_path: Path, ppo_path: Path) -> None:
+    from acas_marl.cli import main
+
+    out = tmp_path / "ev"
+    rc = main(["evaluate", "--policy", str(ppo_path), "--episodes", "300", "--seed", "5",
+               "--out", str(out), "--batch", "128", "--trajectories", "20", "--no-progress"])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rows = _read_csv(out / "episodes.csv")
+    assert summary["scenario"] == "paper"
+    assert (summary["episodes"], summary["seed"]) == (300, 5)
+    for run in ("policy", "baseline"):
+        r = [row for row in rows if row["run"] == run]
+        assert len(r) == 300
+        assert [int(x["seed"]) for x in r] == eval_seeds(5, 300).tolist()
+        s = summary[run]
+        counts = {k: sum(x["outcome"] == k for x in r) for k in ("goal", "collision", "timeout")}
+        assert s["outcomes"] == counts
+        k = sum(int(x["nmac"]) for x in r)
+        assert s["p_nmac"] == k / 300
+        assert s["p_nmac_ci95"] == list(clopper_pearson(k, 300))
+        min_sep = np.array([float(x["min_d_sep"]) for x in r])
+        assert s["min_d_sep"]["min"] == min_sep.min()
+        assert s["los"] == int(np.sum(min_sep < summary["d_safe"]))
+        goal_len = [float(x["path_length"]) for x in r if x["outcome"] == "goal"]
+        assert goal_len
+        assert s["goal_path_length"]["mean"] == pytest.approx(np.mean(goal_len), rel=1e-12)
+        tt = np.array([float(x["time_threat"]) for x in r])
+        assert s["time_threat"]["median"] == pytest.approx(np.median(tt), rel=1e-12)
+        assert s["worst"][0]["seed"] == int(r[int(np.argmin(min_sep))]["seed"])
+    k1 = summary["policy"]["nmac"]
+    k2 = summary["baseline"]["nmac"]
+    crr, lo, hi = rate_ratio_interval(k1, 300, k2, 300)
+    assert summary["crr"] == crr
+    assert summary["crr_ci95"] == [lo, hi]
+    assert not math.isnan(crr)
+    npz = np.load(out / "trajectories.npz")
+    assert npz["policy"].shape[0] == 20
+    assert list(npz["fields"])[:3] == ["t", "x", "y"]
+
+
+def test_evaluate_cli_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from acas_marl.cli import main
+
+    assert main(["evaluate", "--policy", str(tmp_path / "missing.zip"), "--episodes", "5"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["evaluate", "--policy", "baseline", "--episodes", "0"]) == 2
+    assert main(["evaluate", "--policy", "baseline", "--episodes", "3",
+                 "--scenario", str(tmp_path / "nope.yaml")]) == 2
+
+
+def test_evaluate_baseline_only(tmp_path: Path) -> None:
+    from acas_marl.cli import main
+
+    out = tmp_path / "b"
+    rc = main(["evaluate", "--policy", "baseline", "--episodes", "50", "--out", str(out),
+               "--no-progress"])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["policy"]["outcomes"] == summary["baseline"]["outcomes"]
+    assert summary["crr"] in (1.0, None)
