@@ -216,7 +216,9 @@ class NumpyBatch:
         old_x, old_y = self.x, self.y
         self.x = np.where(mm, old_x + chord * np.cos(mid), old_x)
         self.y = np.where(mm, old_y + chord * np.sin(mid), old_y)
-        self.psi = np.where(mm, (self.psi + 2.0 * half) % TWO_PI, self.psi)
+        psi = self.psi + 2.0 * half  # |2 half| < 2 pi: one wrap at most, cheaper than %
+        psi = np.where(psi >= TWO_PI, psi - TWO_PI, np.where(psi < 0.0, psi + TWO_PI, psi))
+        self.psi = np.where(mm, psi, self.psi)
         self.steps += m
         # collision: minimum separation within the step
         rx0 = old_x[:, 0] - old_x[:, 1]
@@ -243,12 +245,13 @@ class NumpyBatch:
         v_rel = np.hypot(vx, vy)
         d_cpa = np.where(v_rel > 1e-12, (vx * ry - vy * rx) / np.maximum(v_rel, 1e-12), d_sep)
         v_cl = -(vx * rx + vy * ry) / np.maximum(d_sep, 1e-300)
-        phi_goal = np.degrees(np.arctan2(gy, gx)) % 360.0
+        phi_goal = np.degrees(np.arctan2(gy, gx))
+        phi_goal = np.where(phi_goal < 0.0, phi_goal + 360.0, phi_goal)
         lx = p.gx - self.x_start
         ly = p.gy - self.y_start
         d_dev = (lx * gy - ly * gx) / np.hypot(lx, ly)
         psi_deg = np.degrees(self.psi)
-        err = np.abs(psi_deg[:, 0] - phi_goal) % 360.0
+        err = np.abs(psi_deg[:, 0] - phi_goal)  # both in [0, 360)
         r_phi = (1.0 - np.minimum(err, 360.0 - err) / 180.0) ** p.r.k_phi_goal
         r_cpa = np.minimum(1.0, (np.abs(d_cpa) / p.d_safe) ** p.r.k_d_cpa)
         a = np.abs(d_dev)

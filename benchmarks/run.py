@@ -82,6 +82,16 @@ def repeat(fn: Callable[[], float], repeats: int) -> list[float]:
     return [fn() for _ in range(repeats)]
 
 
+def interleaved(fns: list[Callable[[], Any]], repeats: int) -> list[list[Any]]:
+    """Run ``fns`` in turn, ``repeats`` rounds, so that load from other processes hits all
+    of them alike; the results of each function, in order."""
+    out: list[list[Any]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            out[k].append(fn())
+    return out
+
+
 # --- (a) parallel env ------------------------------------------------------------------------
 def _env_rate(env: Any, actions: dict[str, Any], seconds: float, seed0: int) -> float:
     steps = 0
@@ -126,8 +136,21 @@ def section_a(cfg: argparse.Namespace) -> list[Row]:
     _env_rate(ours, actions, 0.05, 0)  # warm-up (numba cache load)
     _env_rate(minimal, actions, 0.05, 0)
     sec_s = cfg.seconds
-    r_min = repeat(lambda: _env_rate(minimal, actions, sec_s, 1000), cfg.repeats)
-    r_ours = repeat(lambda: _env_rate(ours, actions, sec_s, 1000), cfg.repeats)
+    fns: list[Callable[[], float]] = [
+        lambda: _env_rate(minimal, actions, sec_s, 1000),
+        lambda: _env_rate(ours, actions, sec_s, 1000),
+    ]
+    gym_env: Any = None
+    try:
+        from acas_marl.gym_env import AcasGymEnv
+    except ImportError:
+        print("  (a) acas_marl.gym_env not found: gym env row skipped")
+    else:
+        gym_env = AcasGymEnv("paper")
+        _gym_rate(gym_env, zero, 0.05, 0)
+        fns.append(lambda: _gym_rate(gym_env, zero, sec_s, 1000))
+    results = interleaved(fns, cfg.repeats)
+    r_min, r_ours = results[0], results[1]
     rows = [
         Row(sec, "minimal hand-written env (plain Python)", r_min, "steps/s"),
         Row(
@@ -140,19 +163,12 @@ def section_a(cfg: argparse.Namespace) -> list[Row]:
         ),
     ]
     rows[1].met = rows[1].median >= 50_000
-    try:
-        from acas_marl.gym_env import AcasGymEnv
-    except ImportError:
-        print("  (a) acas_marl.gym_env not found: gym env row skipped")
-    else:
-        gym_env = AcasGymEnv("paper")
-        _gym_rate(gym_env, zero, 0.05, 0)
-        r_gym = repeat(lambda: _gym_rate(gym_env, zero, sec_s, 1000), cfg.repeats)
+    if gym_env is not None:
         rows.append(
             Row(
                 sec,
                 "AcasGymEnv (ownship learns, traffic scripted)",
-                r_gym,
+                results[2],
                 "steps/s",
                 "minimal hand-written env (plain Python)",
             )
@@ -200,8 +216,9 @@ def section_b(cfg: argparse.Namespace) -> list[Row]:
     _core_rate(core, init, 2)
     _numpy_rate(batch, init, 2)
     n = cfg.core_steps
-    r_np = repeat(lambda: _numpy_rate(batch, init, n), cfg.repeats)
-    r_core = repeat(lambda: _core_rate(core, init, n), cfg.repeats)
+    r_np, r_core = interleaved(
+        [lambda: _numpy_rate(batch, init, n), lambda: _core_rate(core, init, n)], cfg.repeats
+    )
     rows = [
         Row(sec, "plain numpy, same dynamics", r_np, "enc-steps/s"),
         Row(
@@ -422,15 +439,15 @@ def section_d(cfg: argparse.Namespace) -> list[Row]:
         ("BatchedVecEnv x 64", lambda: BatchedVecEnv("paper", 64, seed=0), 64),
     ]
     sec = f"(d) PPO ({cfg.ppo_iterations} x {rollout:,} samples, torch 1 thread)"
-    out: dict[str, tuple[list[float], list[float]]] = {}
-    for name, make, n in configs:
-        learn: list[float] = []
-        collect: list[float] = []
-        for _ in range(cfg.heavy_repeats):
-            a, b = _ppo_rates(make, max(1, rollout // n), cfg)
-            learn.append(a)
-            collect.append(b)
-        out[name] = (learn, collect)
+
+    def ppo(make: Callable[[], Any], n: int) -> Callable[[], tuple[float, float]]:
+        return lambda: _ppo_rates(make, max(1, rollout // n), cfg)
+
+    runs = interleaved([ppo(make, n) for _, make, n in configs], cfg.heavy_repeats)
+    out = {
+        name: ([r[0] for r in res], [r[1] for r in res])
+        for (name, _, _), res in zip(configs, runs, strict=True)
+    }
     dummy8 = "AcasGymEnv, DummyVecEnv x 8"
     rows: list[Row] = []
     for kind, pos in (("learn() fps", 0), ("rollout fps", 1)):
