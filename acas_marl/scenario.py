@@ -341,11 +341,16 @@ BUILTIN: dict[str, Any] = {"paper": paper}
 
 
 def resolve_scenario(scenario: Scenario | str | os.PathLike[str] | None) -> Scenario:
-    """A :class:`Scenario` from an object, a built-in or shipped name, or a YAML path."""
+    """A :class:`Scenario` from an object, a built-in or shipped name, or a YAML path.
+
+    A scenario built in Python gets the same checks as a file (``ScenarioError`` otherwise).
+    """
     if scenario is None:
         return paper()
     if isinstance(scenario, Scenario):
-        return scenario
+        from acas_marl.scenario_io import validate_scenario
+
+        return validate_scenario(scenario)
     if isinstance(scenario, (str, os.PathLike)):
         from acas_marl.scenario_io import load_scenario
 

@@ -228,3 +228,14 @@ def test_importing_needs_no_display(tmp_path):
     )
     env = {"PATH": "", "HOME": str(tmp_path)}
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
+
+
+def test_a_scenario_built_in_python_is_validated():
+    from dataclasses import replace
+
+    from acas_marl.errors import ScenarioError
+
+    sc = acas_marl.paper()
+    bad = replace(sc, aircraft=(replace(sc.aircraft[0], speed=-40.0), sc.aircraft[1]))
+    with pytest.raises(ScenarioError, match="speed"):
+        acas_marl.parallel_env(bad)
