@@ -49,6 +49,8 @@ from acas_marl.gym_env import ENV_ID, AcasGymEnv
 from acas_marl.scenario import Scenario, resolve_scenario
 from acas_marl.seeding import TRAIN_SEED_LIMIT, callback_seeds
 
+#: Hyperparameter files shipped with acas_marl, usable by name (``--hyperparams replication``).
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 #: The paper's protocol.
 PAPER_STEPS = 2**20
 PAPER_EVAL_FREQ = 2**15
@@ -85,7 +87,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"training seed in [0, {TRAIN_SEED_LIMIT} - n_envs] (default: 0)")
     parser.add_argument("--hyperparams", type=Path, default=None, metavar="YAML",
                         help="PPO hyperparameters, rl-baselines3-zoo style: a mapping keyed by "
-                             f"env id ({ENV_ID}) or a flat mapping (default: SB3's defaults)")
+                             f"env id ({ENV_ID}) or a flat mapping, or the name of a shipped "
+                             "file (replication: the shipped policy's settings; default: SB3's "
+                             "defaults, as in the paper)")
     parser.add_argument("--heading-encoding", choices=("paper", "sincos"), default=None,
                         help="observation heading encoding (default: the scenario's; the "
                              "paper's is psi/360)")
@@ -117,6 +121,7 @@ def load_hyperparams(path: Path | None) -> dict[str, Any]:
         return {}
     import yaml
 
+    path = resolve_hyperparams_path(path)
     try:
         text = Path(path).read_text()
     except OSError as exc:
@@ -144,6 +149,20 @@ def load_hyperparams(path: Path | None) -> dict[str, Any]:
         raise UserError(f"--hyperparams {path}: unknown key(s) {unknown}; "
                         f"valid: {sorted(known)}")
     return dict(data)
+
+
+def shipped_hyperparams() -> list[str]:
+    """Names of the hyperparameter files shipped in ``acas_marl/hyperparams``."""
+    return sorted(p.stem for p in HYPERPARAMS_DIR.glob("*.yaml"))
+
+
+def resolve_hyperparams_path(path: Path | str) -> Path:
+    """``path`` itself, or the shipped file of that name (``replication`` ->
+    ``acas_marl/hyperparams/replication.yaml``) when no such file exists."""
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and (HYPERPARAMS_DIR / f"{p}.yaml").is_file():
+        return HYPERPARAMS_DIR / f"{p}.yaml"
+    return p
 
 
 def ppo_kwargs(hp: Mapping[str, Any], where: str = "hyperparameters") -> dict[str, Any]:
@@ -522,7 +541,16 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 def make_train_env(sc: Scenario, n_envs: int, vec: str) -> Any:
     """The training VecEnv: ``n_envs`` single-agent envs (SB3 Monitor-wrapped for episode
-    statistics) in a DummyVecEnv, or acas_marl's batched VecEnv."""
+    statistics) in a DummyVecEnv, or acas_marl's batched VecEnv. A scenario with several
+    learning aircraft trains one shared policy for all of them: ``n_envs`` copies of its
+    parallel env, one slot per learning aircraft (:func:`acas_marl.marl.make_marl_vec_env`)."""
+    if len(sc.learning_agents) > 1:
+        if vec == "batched":
+            raise UserError(f"--vec batched trains one learning aircraft; scenario {sc.name!r} "
+                            f"has {len(sc.learning_agents)}: use --vec dummy")
+        from acas_marl.marl import make_marl_vec_env
+
+        return make_marl_vec_env(sc, n_copies=n_envs)
     if vec == "batched":
         if importlib.util.find_spec("acas_marl.vec_env") is None:
             raise UserError("--vec batched needs acas_marl.vec_env, which this installation "
@@ -677,7 +705,12 @@ def _train(
     model: Any, sc: Scenario, run_dir: Path, seed: int, steps: int, settings: Mapping[str, Any],
     state: dict[str, Any], progress: bool, reset_num_timesteps: bool,
 ) -> int:
-    eval_env = AcasGymEnv(sc)
+    if len(sc.learning_agents) > 1:  # all learning aircraft fly the policy being trained
+        from acas_marl.marl import JointEvalEnv
+
+        eval_env: Any = JointEvalEnv(sc)
+    else:
+        eval_env = AcasGymEnv(sc)
     monitor = make_monitor(
         run_dir, eval_env, seed, settings["eval_freq"], settings["eval_episodes"],
         settings["checkpoint_freq"], steps, state, progress,
