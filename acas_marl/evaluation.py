@@ -753,7 +753,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _resolve_policy(arg: str) -> tuple[str, Path | None]:
+def resolve_policy_arg(arg: str) -> tuple[str, Path | None]:
     """(kind, path): kind is 'baseline', 'pretrained' or 'file'."""
     if arg == "baseline":
         return "baseline", None
@@ -782,7 +782,7 @@ def _resolve_policy(arg: str) -> tuple[str, Path | None]:
     return "file", p
 
 
-def _resolve_eval_scenario(arg: str | None, policy_path: Path | None) -> tuple[Scenario, str]:
+def resolve_scenario_arg(arg: str | None, policy_path: Path | None) -> tuple[Scenario, str]:
     if arg is None and policy_path is not None:
         for cand in (policy_path.with_suffix(".yaml"), policy_path.parent / "scenario.yaml"):
             if cand.is_file():
@@ -809,8 +809,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--batch must be >= 1, got {args.batch}")
     if args.trajectories < 0 or args.trajectory_stride < 1:
         raise UserError("--trajectories must be >= 0 and --trajectory-stride >= 1")
-    kind, ppath = _resolve_policy(args.policy)
-    sc, sc_name = _resolve_eval_scenario(args.scenario, ppath)
+    kind, ppath = resolve_policy_arg(args.policy)
+    sc, sc_name = resolve_scenario_arg(args.scenario, ppath)
     if not any(ac.control == "learn" for ac in sc.aircraft):
         raise UserError(f"scenario {sc_name!r} has no learning aircraft to evaluate")
     try:

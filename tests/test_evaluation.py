@@ -120,9 +120,9 @@ def test_batched_equals_pretrained_one_encounter_200_seeds() -> None:
         pytest.skip(f"no pretrained policy: {exc}")
     if not path.is_file():
         pytest.skip("no pretrained policy file")
-    from acas_marl.evaluation import _resolve_eval_scenario
+    from acas_marl.evaluation import resolve_scenario_arg
 
-    sc, _ = _resolve_eval_scenario(None, path)
+    sc, _ = resolve_scenario_arg(None, path)
     seeds = eval_seeds(2, 200)
     ctrl = policy_controllers(sc, load_policy(path, sc))
     _assert_identical(run_batched(sc, seeds, ctrl), run_reference(sc, seeds, ctrl), exact=False)
