@@ -109,7 +109,7 @@ def plot_trajectories(traj: Any, run: str, scenario: Any, path: Path, dpi: int) 
                 ax.plot(x[ok], y[ok], color="0.55", lw=0.4, alpha=0.25)
     # the rarer outcomes last, so that they stay visible
     for code in (1, 3, 2):
-        for k in np.flatnonzero(outcome[:, primary] == code):
+        for k in np.flatnonzero(outcome[:, primary] == code).tolist():
             x, y = data[k, :, primary, ix], data[k, :, primary, iy]
             ok = np.isfinite(x)
             ax.plot(x[ok], y[ok], color=_OUTCOME_COLOURS[_STATUS_NAMES[code]], lw=0.5,
