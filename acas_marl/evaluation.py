@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -783,18 +783,49 @@ def resolve_policy_arg(arg: str) -> tuple[str, Path | None]:
 
 
 def resolve_scenario_arg(arg: str | None, policy_path: Path | None) -> tuple[Scenario, str]:
+    """The scenario to evaluate ``policy_path`` on, and how it was named.
+
+    ``--scenario`` wins. Without it, the policy's own record decides: ``NAME.yaml`` beside
+    ``NAME.zip`` or the ``scenario.yaml`` of its training run directory; else the ``scenario``
+    and ``heading_encoding`` recorded in ``NAME.json`` (a shipped policy) or the run's
+    ``config.json``; else the paper scenario.
+    """
+    encoding: str | None = None
     if arg is None and policy_path is not None:
         for cand in (policy_path.with_suffix(".yaml"), policy_path.parent / "scenario.yaml"):
             if cand.is_file():
                 arg = str(cand)
                 break
+        else:
+            for rec in (policy_path.with_suffix(".json"), policy_path.parent / "config.json"):
+                if rec.is_file():
+                    try:
+                        meta = json.loads(rec.read_text())
+                    except (OSError, ValueError):
+                        continue
+                    if not isinstance(meta, dict):
+                        continue
+                    found = meta.get("scenario")
+                    if isinstance(found, dict):  # e.g. {"name": ..., "heading_encoding": ...}
+                        encoding = found.get("heading_encoding")
+                        found = found.get("name") or found.get("scenario")
+                    if isinstance(found, str):
+                        arg = found
+                    encoding = meta.get("heading_encoding", encoding)
+                    break
     name = arg if arg is not None else "paper"
     try:
-        return resolve_scenario(name), name
+        sc = resolve_scenario(name)
     except UserError:
         raise
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise UserError(f"--scenario {name}: {exc}") from None
+    if encoding in ("paper", "sincos") and encoding != sc.observation.heading_encoding:
+        from dataclasses import replace
+
+        enc: Literal["paper", "sincos"] = "sincos" if encoding == "sincos" else "paper"
+        sc = sc.with_overrides(observation=replace(sc.observation, heading_encoding=enc))
+    return sc, name
 
 
 def run(args: argparse.Namespace) -> int:
@@ -848,6 +879,7 @@ def run(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {
         "scenario": sc.name,
         "scenario_arg": sc_name,
+        "heading_encoding": sc.observation.heading_encoding,
         "episodes": args.episodes,
         "seed": args.seed,
         "seeds": f"{EVAL_SEED_BASE} * (1 + seed) + k, k = 0 .. episodes - 1",
@@ -860,8 +892,14 @@ def run(args: argparse.Namespace) -> int:
         "baseline": summarize(results["baseline"], worst=args.worst),
     }
     summary.update(compare(results["policy"], results["baseline"]))
+    if len(sc.learning_agents) > 1:  # every aircraft: acas_marl.marl_eval
+        from acas_marl.marl_eval import format_per_aircraft, per_aircraft_summary
+
+        summary["per_aircraft"] = per_aircraft_summary(results["policy"], results["baseline"])
     summary["wall_s"] = sum(r.wall_s for k, r in results.items() if k in runs)
     print(format_report(summary))
+    if "per_aircraft" in summary:
+        print(format_per_aircraft(summary["per_aircraft"]))
     if out_dir is not None:
         written = {k: results[k] for k in ("policy", "baseline")}
         if kind == "baseline":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -450,3 +451,151 @@ def test_joint_eval_env() -> None:
             assert np.all(obs[0] == 0.0)  # ownship_0 (nearest goal) finished first
     assert info["outcome"] == "goal" and term
     assert k == max(k for k, _ in fin.values())
+
+
+# --- evaluation of every aircraft ---------------------------------------------------------------
+class ConstantTurn:
+    """A controller that always commands ``a`` (a fraction of the limit)."""
+
+    def __init__(self, a: float) -> None:
+        self.a = a
+
+    def act(self, obs: np.ndarray, info: Any = None) -> np.ndarray:
+        return np.full(obs.shape[0], self.a)
+
+
+def test_per_aircraft_summary_hand_checked() -> None:
+    from acas_marl.evaluation import baseline_controllers, run_batched
+    from acas_marl.marl_eval import format_per_aircraft, per_aircraft_summary
+    from acas_marl.scenario import G0
+
+    seeds = np.arange(20)
+    sc = staggered(2)
+    base = run_batched(sc, seeds, baseline_controllers(sc), record=20)
+    s = per_aircraft_summary(base, base)
+    assert s["p_nmac"] == 0.0 and s["crr"] is None and s["p_all_goal"] == 1.0
+    for a in s["aircraft"].values():
+        assert a["heading_change_deg"] == 0.0 and a["mean_abs_a_lat_g"] == 0.0
+        # straight to the goal circle: the extra path is below one step (0.4 m) plus the
+        # detour of a +-3 deg heading error
+        assert -0.1 < a["extra_path_m"] < 1.0
+        assert a["extra_time_s"] == pytest.approx(a["extra_path_m"] / 40.0)
+    # a constant half-limit turn: mean |a_lat| = 0.5 * 4 g, heading change = rate * t
+    short = sc.with_overrides(t_episode=0.5)
+    turn = run_batched(short, seeds, {0: ConstantTurn(0.5), 1: ConstantTurn(-0.5)}, record=20)
+    s2 = per_aircraft_summary(turn, run_batched(short, seeds, baseline_controllers(short)))
+    rate_deg = np.degrees(0.5 * 4 * G0 / 40.0)
+    for a in s2["aircraft"].values():
+        assert a["outcomes"]["timeout"] == 20
+        assert a["mean_abs_a_lat_g"] == pytest.approx(2.0, rel=1e-3)
+        assert a["heading_change_deg"] == pytest.approx(rate_deg * 0.5, rel=1e-3)
+        assert a["extra_path_m"] is None  # no goal reached
+    assert "ownship_1" in format_per_aircraft(s2)
+    # the crossing pair flown straight collides: P(NMAC) and the CRR interval against itself
+    pair = crossing_pair()
+    b = run_batched(pair, seeds, baseline_controllers(pair))
+    s3 = per_aircraft_summary(b, b)
+    assert s3["nmac"] == int(b.nmac.sum()) > 0
+    assert s3["crr"] == 1.0 and s3["crr_ci95"][0] < 1.0 < s3["crr_ci95"][1]
+    assert s3["p_nmac_ci95"][0] <= s3["p_nmac"] <= s3["p_nmac_ci95"][1]
+
+
+def test_cli_train_and_evaluate_cooperative_pair(tmp_path: Path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    hp = tmp_path / "tiny.yaml"
+    hp.write_text("n_steps: 64\nbatch_size: 64\nn_epochs: 1\n")
+    run = tmp_path / "run"
+    train = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "acas_marl.cli",
+            "train",
+            "--scenario",
+            "cooperative_pair",
+            "--steps",
+            "256",
+            "--eval-freq",
+            "128",
+            "--eval-episodes",
+            "1",
+            "--checkpoint-freq",
+            "256",
+            "--no-progress",
+            "--hyperparams",
+            str(hp),
+            "--seed",
+            "1",
+            "--out",
+            str(run),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert train.returncode == 0, train.stderr
+    config = json.loads((run / "config.json").read_text())
+    assert config["scenario"] == "cooperative_pair"
+    rows = (run / "evaluations.csv").read_text().splitlines()
+    assert len(rows) == 3  # header + 2 evaluations of the joint policy
+    out = tmp_path / "eval"
+    ev = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "acas_marl.cli",
+            "evaluate",
+            "--policy",
+            str(run),
+            "--episodes",
+            "20",
+            "--trajectories",
+            "20",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert ev.returncode == 0, ev.stderr
+    assert "every aircraft (20 encounters)" in ev.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    per = summary["per_aircraft"]
+    assert set(per["aircraft"]) == {"ownship_0", "ownship_1"}
+    assert per["episodes"] == 20 and 0.0 <= per["p_nmac"] <= 1.0
+    assert per["baseline_p_nmac"] == summary["baseline"]["p_nmac"]
+    # every aircraft's outcome is counted
+    for a in per["aircraft"].values():
+        assert sum(a["outcomes"].values()) == 20
+
+
+def test_cli_train_rejects_batched_with_several_learners(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "acas_marl.cli",
+            "train",
+            "--scenario",
+            "cooperative_pair",
+            "--vec",
+            "batched",
+            "--steps",
+            "64",
+            "--out",
+            str(tmp_path / "r"),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "--vec batched" in proc.stderr
