@@ -239,11 +239,11 @@ def _sb3_controller(ev: Any) -> tuple[Any, str]:
     """The pretrained policy if one ships, else an untrained PPO MlpPolicy (same network)."""
     from stable_baselines3 import PPO
 
+    from acas_marl import pretrained
     from acas_marl.vec_env import BatchedVecEnv
 
-    zips = sorted((ROOT / "acas_marl" / "pretrained").glob("*.zip"))
-    if zips:
-        return ev.load_policy(zips[0], acas_marl.paper()), f"pretrained ({zips[0].name})"
+    if "paper" in pretrained.available():
+        return ev.load_policy(pretrained.path("paper"), acas_marl.paper()), "pretrained (paper)"
     model = PPO("MlpPolicy", BatchedVecEnv("paper", 1), seed=0, device="cpu")
     return ev.SB3Controller(model, "untrained"), "untrained PPO MlpPolicy (default network)"
 
@@ -520,15 +520,24 @@ def machine() -> dict[str, str]:
     }
 
 
+def _load() -> str:
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except OSError:
+        return "unknown"
+
+
 def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: str) -> None:
     info = machine()
+    info["load average (1 min), start / end of run"] = f"{cfg.load_start} / {_load()}"
     lines = [
         "# Performance",
         "",
         f"Written by `{command}` (benchmarks/run.py); rerun it to refresh this file.",
         "Every figure is the median of the repeats of that run, with the spread (min-max); ratios",
         "are against baselines measured in the same run on the same machine. The machines are",
-        "shared: expect run-to-run differences of 10-30 %.",
+        "shared: the load average below says how busy this one was (above the core count,",
+        "other processes were competing for the CPUs and every figure is pessimistic).",
         "",
         "## Machine",
         "",
@@ -648,6 +657,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     cfg = parse(argv)
+    cfg.load_start = _load()
+    print(f"load average (1 min): {cfg.load_start} on {os.cpu_count()} cores", flush=True)
     rows: list[Row] = []
     t_all = time.perf_counter()
     for key in cfg.sections:

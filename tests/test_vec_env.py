@@ -107,6 +107,34 @@ def test_same_episodes_as_dummy_vec_env() -> None:
     np.testing.assert_array_equal(batched.reset(), dummy.reset())
 
 
+@pytest.mark.parametrize(
+    ("scenario", "agent"),
+    [("two_intruders", None), ("random_encounters", None), ("cooperative_pair", "ownship_1")],
+)
+def test_same_episodes_as_dummy_on_other_scenarios(scenario: str, agent: str | None) -> None:
+    """Several intruders (threat ordering), other encounter models, a second learner flown
+    straight: still step for step the DummyVecEnv's episodes."""
+    n = 3
+    kwargs = {} if agent is None else {"agent": agent}
+    batched = BatchedVecEnv(scenario, n_envs=n, seed=2, **kwargs)
+    dummy = DummyVecEnv([lambda: Monitor(_GymEnv(scenario, **kwargs)) for _ in range(n)])
+    dummy.seed(2)
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(1200):
+        actions = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
+        ob, rb, db, ib = batched.step(actions)
+        od, rd, dd, id_ = dummy.step(actions)
+        np.testing.assert_array_equal(ob, od)
+        np.testing.assert_array_equal(rb, rd)
+        np.testing.assert_array_equal(db, dd)
+        for k in np.flatnonzero(dd).tolist():
+            ends += 1
+            _assert_same_info(ib[k], id_[k])
+    assert ends >= 3
+
+
 def test_full_info_matches_every_step() -> None:
     n = 3
     batched = BatchedVecEnv("paper", n_envs=n, seed=5, full_info=True)
