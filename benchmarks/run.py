@@ -582,6 +582,21 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
         "  1,000-step episodes: it is the most SB3 can do here.",
         "",
     ]
+    learn = {
+        r.name[: -len(": learn() fps")]: r.median for r in rows if r.name.endswith(": learn() fps")
+    }
+    roll = {
+        r.name[: -len(": rollout fps")]: r.median for r in rows if r.name.endswith(": rollout fps")
+    }
+    shares = [f"{name}: {100 * learn[name] / roll[name]:.0f} %" for name in learn if name in roll]
+    if shares:
+        lines += [
+            "Share of `learn()` time spent collecting rollouts in (d) (learn fps / rollout fps;",
+            "the rest is PPO's gradient updates, the same work in every configuration): "
+            + "; ".join(shares)
+            + ".",
+            "",
+        ]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines))
     print(f"wrote {path}")
