@@ -65,8 +65,10 @@ PPO_KEYS = (
     "clip_range_vf", "normalize_advantage", "ent_coef", "vf_coef", "max_grad_norm", "use_sde",
     "sde_sample_freq", "target_kl", "stats_window_size", "policy_kwargs",
 )
-#: Further keys of a hyperparameter file (rl-baselines3-zoo's names).
-OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs")
+#: Further keys of a hyperparameter file (rl-baselines3-zoo's names, and ``timeout``).
+OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "timeout")
+#: How PPO treats an episode that ran out of time (see :func:`timeout_is_terminal`).
+TIMEOUT_MODES = ("bootstrap", "terminal")
 #: ``policy_kwargs`` keys accepted (plain values only).
 POLICY_KWARGS = ("net_arch", "activation_fn", "ortho_init", "log_std_init", "full_std",
                  "squash_output", "share_features_extractor")
@@ -93,6 +95,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--heading-encoding", choices=("paper", "sincos"), default=None,
                         help="observation heading encoding (default: the scenario's; the "
                              "paper's is psi/360)")
+    parser.add_argument("--timeout", choices=TIMEOUT_MODES, default=None,
+                        help="episodes that run out of time: 'bootstrap' (SB3's default for "
+                             "Gymnasium truncation: the value of the last state is added) or "
+                             "'terminal' (no bootstrap: the 10 s limit is part of the task, as "
+                             "in the paper's Gym env) (default: bootstrap, or the file's "
+                             "timeout)")
     parser.add_argument("--vec", choices=("dummy", "batched"), default=None,
                         help="vectorisation: SB3 DummyVecEnv (default) or acas_marl's batched "
                              "VecEnv")
@@ -517,6 +525,10 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         raise UserError(f"--seed must be in [0, {TRAIN_SEED_LIMIT} - n_envs] (evaluation uses "
                         f"the seeds above), got {seed}")
     kwargs = ppo_kwargs(hp, where)
+    timeout = args.timeout if args.timeout is not None else hp.get("timeout", "bootstrap")
+    if timeout not in TIMEOUT_MODES:
+        raise UserError(f"{where}: timeout must be one of {list(TIMEOUT_MODES)}, "
+                        f"got {timeout!r}")
     scenario_name = args.scenario if args.scenario is not None else "paper"
     try:
         sc = resolve_scenario(scenario_name)
@@ -532,15 +544,48 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         "scenario": sc, "scenario_arg": scenario_name, "steps": steps, "n_envs": n_envs,
         "seed": seed, "hyperparams_file": None if args.hyperparams is None
         else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs,
-        "vec": args.vec or "dummy",
+        "vec": args.vec or "dummy", "timeout": timeout,
         "eval_freq": args.eval_freq or PAPER_EVAL_FREQ,
         "eval_episodes": args.eval_episodes or PAPER_EVAL_EPISODES,
         "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
     }
 
 
-def make_train_env(sc: Scenario, n_envs: int, vec: str) -> Any:
-    """The training VecEnv: ``n_envs`` single-agent envs (SB3 Monitor-wrapped for episode
+def timeout_is_terminal(venv: Any) -> Any:
+    """Wrap an SB3 VecEnv so that PPO treats running out of time as a true end of episode.
+
+    SB3 bootstraps a truncated episode (``info["TimeLimit.truncated"]``) with the value of its
+    last observation, right for a time limit outside the task. Here the limit is part of the
+    task: the observation holds t / T_episode, the shaping reward's d_t reaches 0 at T_episode,
+    and nothing follows it. With bootstrapping the critic's value of the final state is never
+    anchored, so a long discount horizon can make circling until the timeout look as good as
+    reaching the goal. The paper's Gym env (old API) ended the episode with ``done=True``.
+    """
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class TimeoutIsTerminal(VecEnvWrapper):
+        def reset(self) -> Any:
+            return self.venv.reset()
+
+        def step_wait(self) -> Any:
+            obs, rewards, dones, infos = self.venv.step_wait()
+            for info in infos:
+                if info.get("TimeLimit.truncated"):
+                    info["TimeLimit.truncated"] = False
+            return obs, rewards, dones, infos
+
+    return TimeoutIsTerminal(venv)
+
+
+def make_train_env(sc: Scenario, n_envs: int, vec: str, timeout: str = "bootstrap") -> Any:
+    """The training VecEnv (:func:`_make_vec`); ``timeout="terminal"`` wraps it in
+    :func:`timeout_is_terminal`."""
+    venv = _make_vec(sc, n_envs, vec)
+    return timeout_is_terminal(venv) if timeout == "terminal" else venv
+
+
+def _make_vec(sc: Scenario, n_envs: int, vec: str) -> Any:
+    """``n_envs`` single-agent envs (SB3 Monitor-wrapped for episode
     statistics) in a DummyVecEnv, or acas_marl's batched VecEnv. A scenario with several
     learning aircraft trains one shared policy for all of them: ``n_envs`` copies of its
     parallel env, one slot per learning aircraft (:func:`acas_marl.marl.make_marl_vec_env`)."""
@@ -613,6 +658,7 @@ def run(args: argparse.Namespace) -> int:
         "n_envs": settings["n_envs"],
         "seed": settings["seed"],
         "vec": settings["vec"],
+        "timeout": settings["timeout"],
         "hyperparams_file": settings["hyperparams_file"],
         "hyperparams": settings["hyperparams"],
         "ppo_kwargs": {k: repr(v) if callable(v) else v
@@ -630,7 +676,7 @@ def run(args: argparse.Namespace) -> int:
     write_json_atomic(run_dir / "config.json", config)
     from stable_baselines3 import PPO
 
-    env = make_train_env(sc, settings["n_envs"], settings["vec"])
+    env = make_train_env(sc, settings["n_envs"], settings["vec"], settings["timeout"])
     model = PPO("MlpPolicy", env, seed=settings["seed"], device="cpu",
                 tensorboard_log=str(run_dir / "tb"), **settings["ppo_kwargs"])
     state: dict[str, Any] = {"timesteps": 0, "best_mean_reward": None, "best_timesteps": None,
@@ -664,7 +710,8 @@ def _resume(args: argparse.Namespace) -> int:
     from stable_baselines3 import PPO
 
     run_dir: Path = args.resume
-    for opt in ("scenario", "hyperparams", "n_envs", "seed", "heading_encoding", "vec", "out"):
+    for opt in ("scenario", "hyperparams", "n_envs", "seed", "heading_encoding", "vec", "timeout",
+                "out"):
         if getattr(args, opt) is not None:
             raise UserError(f"--resume continues a run with its own settings; drop "
                             f"--{opt.replace('_', '-')}")
@@ -684,7 +731,8 @@ def _resume(args: argparse.Namespace) -> int:
         if getattr(args, name) is not None:
             _positive("--" + name.replace("_", "-"), getattr(args, name))
             settings[name] = getattr(args, name)
-    env = make_train_env(sc, config["n_envs"], config["vec"])
+    env = make_train_env(sc, config["n_envs"], config["vec"],
+                         config.get("timeout", "bootstrap"))
     model = PPO.load(ckpt, env=env, device="cpu")
     done = int(model.num_timesteps)
     if done >= steps:

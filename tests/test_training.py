@@ -225,3 +225,41 @@ def test_interrupt_leaves_loadable_best_model(tmp_path: Path, sig: signal.Signal
     assert PPO.load(ckpt, device="cpu").num_timesteps == state["timesteps"]
     assert not list(out.glob(".*.tmp*"))  # no temporary files left behind
     assert not (out / "final_model.zip").exists()
+
+
+@pytest.mark.parametrize("mode", ["bootstrap", "terminal"])
+def test_timeout_mode(mode: str) -> None:
+    import numpy as np
+
+    from acas_marl.scenario import paper
+
+    sc = paper().with_overrides(max_cycles=3)
+    venv = training.make_train_env(sc, 2, "dummy", mode)
+    venv.reset()
+    for _ in range(3):
+        _, _, dones, infos = venv.step(np.zeros((2, 1), np.float32))
+    assert dones.all()
+    assert [i["TimeLimit.truncated"] for i in infos] == [mode == "bootstrap"] * 2
+    assert all("terminal_observation" in i for i in infos)
+
+
+def test_shipped_hyperparams_by_name(tmp_path: Path) -> None:
+    assert "replication" in training.shipped_hyperparams()
+    settings = training._resolve_settings(_parse(["--hyperparams", "replication"]))
+    assert settings["timeout"] == "terminal"
+    assert settings["ppo_kwargs"]["gamma"] == pytest.approx(0.999)
+    assert settings["scenario"].observation.heading_encoding == "sincos"
+    settings = training._resolve_settings(_parse(["--hyperparams", "replication", "--timeout",
+                                                  "bootstrap", "--heading-encoding", "paper"]))
+    assert settings["timeout"] == "bootstrap"
+    assert settings["scenario"].observation.heading_encoding == "paper"
+    # the paper's protocol is the default
+    settings = training._resolve_settings(_parse([]))
+    assert settings["ppo_kwargs"] == {} and settings["timeout"] == "bootstrap"
+    assert settings["steps"] == 2**20 and settings["n_envs"] == 1
+    assert settings["eval_freq"] == 2**15 and settings["eval_episodes"] == 10
+    assert settings["scenario"].observation.heading_encoding == "paper"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("timeout: never\n")
+    with pytest.raises(UserError, match="timeout"):
+        training._resolve_settings(_parse(["--hyperparams", str(bad)]))
