@@ -100,6 +100,30 @@ class SB3Controller:
         self._actor_critic = isinstance(self.policy, ActorCriticPolicy) and hasattr(
             self.policy, "action_net"
         )
+        self._plan = self._fused_plan() if self._actor_critic else None
+
+    def _fused_plan(self) -> list[tuple[str, Any, Any]] | None:
+        """The actor as (op, weight^T, bias) steps, when it is Flatten -> [Linear, act]* ->
+        Linear: ``addmm`` and in-place activations run about twice as fast as the modules on a
+        4096 batch, with the same kernels and so the same numbers."""
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+        from torch import nn
+
+        p = self.policy
+        if not isinstance(p.pi_features_extractor, FlattenExtractor):
+            return None
+        if len(self.model.observation_space.shape) != 1:
+            return None
+        acts = {nn.Tanh: "tanh", nn.ReLU: "relu", nn.Identity: "identity"}
+        plan: list[tuple[str, Any, Any]] = []
+        for mod in [*p.mlp_extractor.policy_net, p.action_net]:
+            if isinstance(mod, nn.Linear) and mod.bias is not None:
+                plan.append(("linear", mod.weight.detach().t(), mod.bias.detach()))
+            elif type(mod) in acts:
+                plan.append((acts[type(mod)], None, None))
+            else:
+                return None
+        return plan
 
     @property
     def obs_dim(self) -> int:
@@ -110,7 +134,17 @@ class SB3Controller:
         p = self.policy
         with torch.no_grad():
             x = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32))
-            if self._actor_critic:
+            if self._plan is not None:
+                h = x
+                for op, w, b in self._plan:
+                    if op == "linear":
+                        h = torch.addmm(b, h, w)
+                    elif op == "tanh":
+                        h = h.tanh_()
+                    elif op == "relu":
+                        h = h.relu_()
+                a = h.numpy().reshape(-1).astype(np.float64)
+            elif self._actor_critic:
                 features = p.extract_features(x, p.pi_features_extractor)
                 mean = p.action_net(p.mlp_extractor.forward_actor(features))
                 a = mean.numpy().reshape(-1).astype(np.float64)
@@ -283,6 +317,7 @@ def run_batched(
     record: int = 0,
     record_stride: int = 1,
     progress: Callable[[int], None] | None = None,
+    initial_states: np.ndarray | None = None,
 ) -> EpisodeResults:
     """Play the episodes reset with ``seeds``, ``batch`` encounters at a time.
 
@@ -295,6 +330,8 @@ def run_batched(
         record: record the per-step ``TRAJECTORY_FIELDS`` of the first ``record`` episodes.
         record_stride: record every ``record_stride``-th step (and each episode's last one).
         progress: called with the number of episodes that just finished.
+        initial_states: ``encounters(scenario, seeds)`` if already drawn (a policy and the
+            baseline share them); drawn chunk by chunk otherwise.
 
     Returns:
         The per-episode results, in the order of ``seeds``.
@@ -325,7 +362,12 @@ def run_batched(
     actions = np.zeros((M, N))
     chunk = max(M, 1024)
     bank_start = 0
-    bank = encounters(scenario, seeds[:chunk])
+    if initial_states is not None:
+        bank = np.asarray(initial_states, dtype=np.float64)
+        if bank.shape != (n, N, 3):
+            raise ValueError(f"initial_states must have shape {(n, N, 3)}, got {bank.shape}")
+    else:
+        bank = encounters(scenario, seeds[:chunk])
     next_ep = 0
 
     def take(k: int) -> np.ndarray:
@@ -581,13 +623,22 @@ _PER_AIRCRAFT = ("outcome", "path_length", "min_d_sep", "min_abs_d_cpa", "time_t
                  "cost_sum", "return", "t_end")
 
 
-def csv_header(scenario: Scenario) -> list[str]:
-    """Columns of episodes.csv: the primary aircraft's, then ``<agent>.<field>`` of the others."""
+def _extra_aircraft(scenario: Scenario) -> list[int]:
+    """Aircraft with their own columns in episodes.csv: every other one that has a goal or
+    learns (scripted traffic without a goal, like the paper's, adds nothing of its own)."""
     i0 = primary_aircraft(scenario)
+    return [
+        i for i, ac in enumerate(scenario.aircraft)
+        if i != i0 and (ac.goal is not None or ac.control == "learn")
+    ]
+
+
+def csv_header(scenario: Scenario) -> list[str]:
+    """Columns of episodes.csv: the primary aircraft's, then ``<agent>.<field>`` of the other
+    aircraft with a goal or a learning controller (cooperative scenarios)."""
     cols = list(CSV_FIELDS)
-    for i, ac in enumerate(scenario.aircraft):
-        if i != i0:
-            cols += [f"{ac.name}.{f}" for f in _PER_AIRCRAFT]
+    for i in _extra_aircraft(scenario):
+        cols += [f"{scenario.aircraft[i].name}.{f}" for f in _PER_AIRCRAFT]
     return cols
 
 
@@ -596,30 +647,24 @@ def write_episodes_csv(path: Path, runs: Mapping[str, EpisodeResults]) -> None:
     first = next(iter(runs.values()))
     sc = first.scenario
     i0 = primary_aircraft(sc)
+    extra = _extra_aircraft(sc)
     fi = {f: ACCUMULATOR_FIELDS.index(f) for f in ACCUMULATOR_FIELDS}
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(csv_header(sc))
         for name, res in runs.items():
-            acc = res.acc.tolist()
-            outc = res.outcome.tolist()
-            nmac = res.nmac.tolist()
-            seeds = res.seeds.tolist()
-            steps = res.steps.tolist()
-            for e in range(res.n):
-                a = acc[e][i0]
-                row: list[Any] = [
-                    name, e, seeds[e], OUTCOME_NAMES[outc[e][i0]], int(nmac[e]), steps[e],
-                    a[fi["t_end"]], a[fi["path_length"]], a[fi["min_d_sep"]],
-                    a[fi["min_abs_d_cpa"]], a[fi["time_threat"]], a[fi["cost_sum"]],
-                    a[fi["return"]],
-                ]
-                for i in range(len(sc.aircraft)):
-                    if i != i0:
-                        b = acc[e][i]
-                        row.append(OUTCOME_NAMES[outc[e][i]])
-                        row += [b[fi[k]] for k in _PER_AIRCRAFT[1:]]
-                w.writerow(row)
+            n = res.n
+            names = np.array([OUTCOME_NAMES.get(c, "timeout") for c in range(4)])
+            outc = np.clip(res.outcome, 0, 3)
+            cols: list[list[Any]] = [
+                [name] * n, list(range(n)), res.seeds.tolist(), names[outc[:, i0]].tolist(),
+                res.nmac.astype(int).tolist(), res.steps.tolist(),
+            ]
+            cols += [res.acc[:, i0, fi[k]].tolist() for k in CSV_FIELDS[6:]]
+            for i in extra:
+                cols.append(names[outc[:, i]].tolist())
+                cols += [res.acc[:, i, fi[k]].tolist() for k in _PER_AIRCRAFT[1:]]
+            w.writerows(zip(*cols, strict=True))
 
 
 def write_trajectories(path: Path, runs: Mapping[str, EpisodeResults]) -> None:
@@ -866,12 +911,15 @@ def run(args: argparse.Namespace) -> int:
     results: dict[str, EpisodeResults] = {}
     from tqdm import tqdm
 
+    init = encounters(sc, seeds)
+
     for name, ctrls in runs.items():
         with tqdm(total=args.episodes, desc=name, unit="ep", disable=args.no_progress,
                   dynamic_ncols=True, smoothing=0.1, file=sys.stderr) as bar:
             results[name] = run_batched(
                 sc, seeds, ctrls, batch=args.batch, record=args.trajectories,
                 record_stride=args.trajectory_stride, progress=bar.update,
+                initial_states=init,
             )
     if "policy" not in results:  # --policy baseline: the policy is the baseline
         results["policy"] = results["baseline"]

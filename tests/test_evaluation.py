@@ -203,6 +203,10 @@ def test_sb3_controller_matches_predict(ppo_path: Path) -> None:
     np.testing.assert_allclose(batch, one, rtol=0, atol=1e-6)
     assert np.all(np.abs(batch) <= 1.0)
     assert batch.std() > 0.01
+    # the fused addmm path gives the modules' numbers exactly
+    assert ctrl._plan is not None
+    ctrl._plan = None
+    np.testing.assert_array_equal(ctrl.act(obs), batch)
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:
@@ -271,3 +275,20 @@ def test_evaluate_baseline_only(tmp_path: Path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     assert summary["policy"]["outcomes"] == summary["baseline"]["outcomes"]
     assert summary["crr"] in (1.0, None)
+
+
+def test_scenario_follows_the_policy_record(tmp_path: Path) -> None:
+    from acas_marl.evaluation import resolve_scenario_arg
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"scenario": "paper",
+                                                 "heading_encoding": "sincos"}))
+    sc, name = resolve_scenario_arg(None, run / "best_model.zip")
+    assert (sc.name, name, sc.observation.heading_encoding) == ("paper", "paper", "sincos")
+    sc, _ = resolve_scenario_arg("paper", run / "best_model.zip")  # --scenario wins
+    assert sc.observation.heading_encoding == "paper"
+    sc, _ = resolve_scenario_arg(None, None)
+    assert sc.name == "paper"
+    with pytest.raises(UserError):
+        resolve_scenario_arg(str(tmp_path / "missing.yaml"), None)
