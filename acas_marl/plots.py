@@ -117,7 +117,7 @@ def plot_trajectories(traj: Any, run: str, scenario: Any, path: Path, dpi: int) 
     counts = {n: int(np.sum(outcome[:, primary] == c)) for c, n in _STATUS_NAMES.items()}
     handles = [Line2D([], [], color=_OUTCOME_COLOURS[n], label=f"{n} ({counts[n]})")
                for n in ("goal", "collision", "timeout")]
-    handles.append(Line2D([], [], color="0.55", label="traffic"))
+    handles.append(Line2D([], [], color="0.55", label="other aircraft"))
     ax.legend(handles=handles, loc="upper left", fontsize=8)
     label = "trained policy" if run == "policy" else "baseline (straight flight)"
     ax.set_title(f"{label}: {K} test encounters")
@@ -185,11 +185,9 @@ def plot_threat_time(episodes: dict[str, dict[str, np.ndarray]], path: Path, dpi
 
 def plot_mission(episodes: dict[str, dict[str, np.ndarray]], path: Path, dpi: int) -> Path:
     """Fig. 10: path length against time of each episode, policy and baseline, by outcome."""
-    fig, axes = _figure(1, 2, size=(11.0, 4.2))
-    for ax, name in zip(axes[0], ("baseline", "policy"), strict=True):
-        if name not in episodes:
-            ax.text(0.5, 0.5, f"no {name} run", ha="center", transform=ax.transAxes)
-            continue
+    runs = [name for name in ("baseline", "policy") if name in episodes]
+    fig, axes = _figure(1, len(runs), size=(5.5 * len(runs), 4.2))
+    for ax, name in zip(axes[0], runs, strict=True):
         e = episodes[name]
         for outcome, colour in _OUTCOME_COLOURS.items():
             m = e["outcome"] == outcome
