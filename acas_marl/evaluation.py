@@ -25,6 +25,7 @@ import argparse
 import csv
 import json
 import math
+import shlex
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -760,8 +761,9 @@ def format_report(summary: Mapping[str, Any]) -> str:
     )
     if "policy" in summary and summary["policy"]["worst"]:
         lines.append("")
-        lines.append("worst encounters of the policy (smallest separation); replay one with "
-                     "`acas-marl render --seed SEED`:")
+        replay = summary.get("replay", "acas-marl render --seed SEED")
+        lines.append(f"worst encounters of the policy (smallest separation); replay one with "
+                     f"`{replay}`:")
         lines.append(f"  {'episode':>8} {'seed':>20} {'outcome':>10} {'min d_sep':>10}")
         for w in summary["policy"]["worst"][:5]:
             lines.append(
@@ -932,6 +934,10 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "seeds": f"{EVAL_SEED_BASE} * (1 + seed) + k, k = 0 .. episodes - 1",
         "policy_name": policy_name,
+        "replay": shlex.join(
+            ["acas-marl", "render", "--policy", args.policy]
+            + ([] if args.scenario is None else ["--scenario", args.scenario])
+        ) + " --seed SEED --out encounter.gif",
         "policy_path": None if ppath is None else str(ppath),
         "batch": args.batch,
         "primary_aircraft": sc.aircraft[i0].name,
