@@ -190,11 +190,13 @@ def load_policy(path: str | Path, scenario: Scenario | None = None) -> SB3Contro
                 model = algo.load(str(p), device="cpu")
             break
         except Exception as exc:
-            errors.append(f"{algo.__name__}: {type(exc).__name__}: {exc}")
+            msg = f"{type(exc).__name__}: {exc}"[:160]
+            if msg not in errors:
+                errors.append(msg)
     if model is None:
         raise UserError(
-            f"policy file {str(p)!r} is not a loadable Stable-Baselines3 model ("
-            + "; ".join(e[:120] for e in errors) + ")"
+            f"policy file {str(p)!r} is not a loadable Stable-Baselines3 model (tried PPO, A2C, "
+            "SAC, TD3: " + "; ".join(errors) + ")"
         )
     ctrl = SB3Controller(model, name=str(path))
     shape = getattr(model.action_space, "shape", None)
