@@ -239,6 +239,8 @@ def plot_training(evals: Path, path: Path, dpi: int) -> Path:
     ax.set_xlabel("timesteps")
     ax.set_ylabel("evaluation outcomes (%)")
     ax.legend(fontsize=8)
+    for ax in axes.flat:
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
     fig.suptitle("Training (periodic evaluation)")
     fig.savefig(path, dpi=dpi)
     return path
