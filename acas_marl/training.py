@@ -66,7 +66,7 @@ PPO_KEYS = (
     "sde_sample_freq", "target_kl", "stats_window_size", "policy_kwargs",
 )
 #: Further keys of a hyperparameter file (rl-baselines3-zoo's names, and ``timeout``).
-OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "timeout")
+OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "timeout", "normalize")
 #: How PPO treats an episode that ran out of time (see :func:`timeout_is_terminal`).
 TIMEOUT_MODES = ("bootstrap", "terminal")
 #: ``policy_kwargs`` keys accepted (plain values only).
@@ -525,6 +525,7 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         raise UserError(f"--seed must be in [0, {TRAIN_SEED_LIMIT} - n_envs] (evaluation uses "
                         f"the seeds above), got {seed}")
     kwargs = ppo_kwargs(hp, where)
+    normalize = _normalize_option(hp.get("normalize", False), where)
     timeout = args.timeout if args.timeout is not None else hp.get("timeout", "bootstrap")
     if timeout not in TIMEOUT_MODES:
         raise UserError(f"{where}: timeout must be one of {list(TIMEOUT_MODES)}, "
@@ -544,7 +545,7 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         "scenario": sc, "scenario_arg": scenario_name, "steps": steps, "n_envs": n_envs,
         "seed": seed, "hyperparams_file": None if args.hyperparams is None
         else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs,
-        "vec": args.vec or "dummy", "timeout": timeout,
+        "vec": args.vec or "dummy", "timeout": timeout, "normalize_reward": normalize,
         "eval_freq": args.eval_freq or PAPER_EVAL_FREQ,
         "eval_episodes": args.eval_episodes or PAPER_EVAL_EPISODES,
         "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
@@ -577,11 +578,39 @@ def timeout_is_terminal(venv: Any) -> Any:
     return TimeoutIsTerminal(venv)
 
 
-def make_train_env(sc: Scenario, n_envs: int, vec: str, timeout: str = "bootstrap") -> Any:
+def _normalize_option(value: Any, where: str) -> bool:
+    """The zoo's ``normalize``: here only the reward may be normalised (the env already scales
+    its observations, and a policy must run without training statistics)."""
+    if value is False or value is None:
+        return False
+    if isinstance(value, dict):
+        bad = sorted(set(value) - {"norm_obs", "norm_reward"})
+        if bad:
+            raise UserError(f"{where}: normalize: unknown key(s) {bad}; valid: norm_reward")
+        if value.get("norm_obs", False):
+            raise UserError(f"{where}: normalize: norm_obs is not supported (the env already "
+                            "normalises observations; a policy must run without training "
+                            "statistics); use {norm_reward: true}")
+        flag = value.get("norm_reward", False)
+        if isinstance(flag, bool):
+            return flag
+    raise UserError(f"{where}: normalize must be {{norm_reward: true}} or false, got {value!r}")
+
+
+def make_train_env(sc: Scenario, n_envs: int, vec: str, timeout: str = "bootstrap",
+                   normalize_reward: bool = False, gamma: float = 0.99) -> Any:
     """The training VecEnv (:func:`_make_vec`); ``timeout="terminal"`` wraps it in
-    :func:`timeout_is_terminal`."""
+    :func:`timeout_is_terminal`, ``normalize_reward`` in SB3's ``VecNormalize`` (rewards
+    scaled by the running standard deviation of the ``gamma``-discounted return; observations
+    untouched, so the saved policy needs no statistics)."""
     venv = _make_vec(sc, n_envs, vec)
-    return timeout_is_terminal(venv) if timeout == "terminal" else venv
+    if timeout == "terminal":
+        venv = timeout_is_terminal(venv)
+    if normalize_reward:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=gamma)
+    return venv
 
 
 def _make_vec(sc: Scenario, n_envs: int, vec: str) -> Any:
@@ -659,6 +688,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": settings["seed"],
         "vec": settings["vec"],
         "timeout": settings["timeout"],
+        "normalize_reward": settings["normalize_reward"],
         "hyperparams_file": settings["hyperparams_file"],
         "hyperparams": settings["hyperparams"],
         "ppo_kwargs": {k: repr(v) if callable(v) else v
@@ -676,7 +706,9 @@ def run(args: argparse.Namespace) -> int:
     write_json_atomic(run_dir / "config.json", config)
     from stable_baselines3 import PPO
 
-    env = make_train_env(sc, settings["n_envs"], settings["vec"], settings["timeout"])
+    env = make_train_env(sc, settings["n_envs"], settings["vec"], settings["timeout"],
+                         settings["normalize_reward"],
+                         float(settings["ppo_kwargs"].get("gamma", 0.99)))
     model = PPO("MlpPolicy", env, seed=settings["seed"], device="cpu",
                 tensorboard_log=str(run_dir / "tb"), **settings["ppo_kwargs"])
     state: dict[str, Any] = {"timesteps": 0, "best_mean_reward": None, "best_timesteps": None,
@@ -732,7 +764,8 @@ def _resume(args: argparse.Namespace) -> int:
             _positive("--" + name.replace("_", "-"), getattr(args, name))
             settings[name] = getattr(args, name)
     env = make_train_env(sc, config["n_envs"], config["vec"],
-                         config.get("timeout", "bootstrap"))
+                         config.get("timeout", "bootstrap"), config.get("normalize_reward", False),
+                         float(config["hyperparams"].get("gamma", 0.99)))
     model = PPO.load(ckpt, env=env, device="cpu")
     done = int(model.num_timesteps)
     if done >= steps:

@@ -247,7 +247,8 @@ def test_shipped_hyperparams_by_name(tmp_path: Path) -> None:
     assert "replication" in training.shipped_hyperparams()
     settings = training._resolve_settings(_parse(["--hyperparams", "replication"]))
     assert settings["timeout"] == "terminal"
-    assert settings["ppo_kwargs"]["gamma"] == pytest.approx(0.999)
+    assert settings["ppo_kwargs"] == {}  # SB3's defaults, as in the paper
+    assert settings["scenario"].dt == pytest.approx(0.1)
     assert settings["scenario"].observation.heading_encoding == "sincos"
     settings = training._resolve_settings(_parse(["--hyperparams", "replication", "--timeout",
                                                   "bootstrap", "--heading-encoding", "paper"]))
@@ -263,3 +264,19 @@ def test_shipped_hyperparams_by_name(tmp_path: Path) -> None:
     bad.write_text("timeout: never\n")
     with pytest.raises(UserError, match="timeout"):
         training._resolve_settings(_parse(["--hyperparams", str(bad)]))
+
+
+def test_normalize_reward_option(tmp_path: Path) -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from acas_marl.scenario import paper
+
+    ok = _write(tmp_path, "normalize: {norm_reward: true}\n")
+    settings = training._resolve_settings(_parse(["--hyperparams", str(ok)]))
+    assert settings["normalize_reward"] is True
+    venv = training.make_train_env(paper(), 1, "dummy", "terminal", True, 0.999)
+    assert isinstance(venv, VecNormalize) and not venv.norm_obs and venv.gamma == 0.999
+    for text in ("normalize: {norm_obs: true}\n", "normalize: 1\n", "normalize: {scale: 2}\n"):
+        bad = _write(tmp_path, text)
+        with pytest.raises(UserError, match="normalize"):
+            training._resolve_settings(_parse(["--hyperparams", str(bad)]))
