@@ -559,7 +559,7 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
     worst_rows = [
         {
             "episode": int(e), "seed": int(res.seeds[e]), "outcome": OUTCOME_NAMES[int(out[e])],
-            "min_d_sep": float(min_sep[e]),
+            "min_d_sep": _finite(float(min_sep[e])),
             "min_abs_d_cpa": _finite(float(res.metric("min_abs_d_cpa", i)[e])),
             "steps": int(res.steps[e]),
         }
@@ -768,9 +768,8 @@ def format_report(summary: Mapping[str, Any]) -> str:
                      f"`{replay}`:")
         lines.append(f"  {'episode':>8} {'seed':>20} {'outcome':>10} {'min d_sep':>10}")
         for w in summary["policy"]["worst"][:5]:
-            lines.append(
-                f"  {w['episode']:>8d} {w['seed']:>20d} {w['outcome']:>10} {w['min_d_sep']:>8.2f} m"
-            )
+            sep = "inf" if w["min_d_sep"] is None else f"{w['min_d_sep']:.2f}"
+            lines.append(f"  {w['episode']:>8d} {w['seed']:>20d} {w['outcome']:>10} {sep:>8} m")
     return "\n".join(lines)
 
 

@@ -292,3 +292,22 @@ def test_scenario_follows_the_policy_record(tmp_path: Path) -> None:
     assert sc.name == "paper"
     with pytest.raises(UserError):
         resolve_scenario_arg(str(tmp_path / "missing.yaml"), None)
+
+
+def test_summary_of_a_scenario_without_traffic_is_valid_json() -> None:
+    """No intruder: separations are infinite, which JSON cannot hold; they become null."""
+    from dataclasses import replace
+
+    from acas_marl.evaluation import compare, summarize
+
+    sc = paper()
+    alone = replace(sc, aircraft=sc.aircraft[:1], name="alone")
+    seeds = eval_seeds(0, 20)
+    pol = run_batched(alone, seeds, policy_controllers(alone, _Weave()))
+    base = run_batched(alone, seeds, baseline_controllers(alone))
+    assert np.all(np.isinf(base.metric("min_d_sep")))
+    assert not base.nmac.any()
+    s = {"policy": summarize(pol), "baseline": summarize(base), **compare(pol, base)}
+    text = json.dumps(s, allow_nan=False)
+    assert json.loads(text)["crr"] is None  # no baseline NMAC: undefined
+    assert s["baseline"]["outcomes"]["goal"] == 20
