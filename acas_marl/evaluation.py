@@ -834,11 +834,14 @@ def resolve_scenario_arg(arg: str | None, policy_path: Path | None) -> tuple[Sce
     """The scenario to evaluate ``policy_path`` on, and how it was named.
 
     ``--scenario`` wins. Without it, the policy's own record decides: ``NAME.yaml`` beside
-    ``NAME.zip`` or the ``scenario.yaml`` of its training run directory; else the ``scenario``
-    and ``heading_encoding`` recorded in ``NAME.json`` (a shipped policy) or the run's
-    ``config.json``; else the paper scenario.
+    ``NAME.zip`` or the ``scenario.yaml`` of its training run directory; else the ``scenario``,
+    ``env_kwargs`` (top level or under ``hyperparams``) and ``heading_encoding`` recorded in
+    ``NAME.json`` (a shipped policy) or the run's ``config.json``; else the paper scenario.
+    The observation size is checked when the policy loads, but a policy trained at another
+    ``dt`` has the same observation size: the record is what keeps the two apart.
     """
     encoding: str | None = None
+    env_kwargs: Any = None
     if arg is None and policy_path is not None:
         for cand in (policy_path.with_suffix(".yaml"), policy_path.parent / "scenario.yaml"):
             if cand.is_file():
@@ -860,6 +863,10 @@ def resolve_scenario_arg(arg: str | None, policy_path: Path | None) -> tuple[Sce
                     if isinstance(found, str):
                         arg = found
                     encoding = meta.get("heading_encoding", encoding)
+                    hp = meta.get("hyperparams")
+                    env_kwargs = meta.get(
+                        "env_kwargs", hp.get("env_kwargs") if isinstance(hp, dict) else None
+                    )
                     break
     name = arg if arg is not None else "paper"
     try:
@@ -868,6 +875,10 @@ def resolve_scenario_arg(arg: str | None, policy_path: Path | None) -> tuple[Sce
         raise
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise UserError(f"--scenario {name}: {exc}") from None
+    if env_kwargs is not None:  # e.g. dt and the heading encoding the policy was trained with
+        from acas_marl.training import apply_env_kwargs
+
+        sc = apply_env_kwargs(sc, env_kwargs, where=f"env_kwargs recorded beside {policy_path}")
     if encoding in ("paper", "sincos") and encoding != sc.observation.heading_encoding:
         from dataclasses import replace
 

@@ -290,6 +290,13 @@ def test_scenario_follows_the_policy_record(tmp_path: Path) -> None:
     assert sc.observation.heading_encoding == "paper"
     sc, _ = resolve_scenario_arg(None, None)
     assert sc.name == "paper"
+    # a shipped policy's record: the env_kwargs it was trained with (dt, heading encoding)
+    (tmp_path / "pol.json").write_text(json.dumps({
+        "scenario": "paper",
+        "hyperparams": {"env_kwargs": {"dt": 0.1, "observation": {"heading_encoding": "sincos"}}},
+    }))
+    sc, _ = resolve_scenario_arg(None, tmp_path / "pol.zip")
+    assert (sc.dt, sc.max_steps, sc.observation.heading_encoding) == (0.1, 100, "sincos")
     with pytest.raises(UserError):
         resolve_scenario_arg(str(tmp_path / "missing.yaml"), None)
 
