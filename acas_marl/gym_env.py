@@ -9,8 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from acas_marl.env import AcasParallelEnv, EpisodeFinishedError
-from acas_marl.errors import UserError
-from acas_marl.policies import Policy, StraightFlight, scenario_policies
+from acas_marl.policies import single_learner_policies
 from acas_marl.scenario import Scenario
 from acas_marl.wrappers import ScriptedAgents
 
@@ -76,7 +75,7 @@ class AcasGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     * v0: initial release.
     """
 
-    metadata: dict[str, Any] = {  # noqa: RUF012 (gymnasium.Env declares it an instance variable)
+    metadata: dict[str, Any] = {
         "render_modes": ["human", "rgb_array"],
         "render_fps": 20,
     }
@@ -90,24 +89,7 @@ class AcasGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ) -> None:
         base = AcasParallelEnv(scenario=scenario, render_mode=render_mode, **overrides)
         sc = base.scenario
-        learners = sc.learning_agents
-        if agent is None:
-            if len(learners) != 1:
-                raise UserError(
-                    f"scenario {sc.name!r} has {len(learners)} learning aircraft {learners}; "
-                    "the single-agent env needs exactly one, or agent=NAME to pick one"
-                )
-            agent = learners[0]
-        elif agent not in sc.agents:
-            raise UserError(f"agent {agent!r} is not an aircraft of scenario {sc.name!r}; "
-                            f"it has {sc.agents}")
-        policies: dict[str, Policy] = scenario_policies(sc)
-        policies.pop(agent, None)
-        for name in learners:
-            if name != agent:
-                straight = StraightFlight()
-                straight.bind(sc.aircraft[sc.index(name)], sc)
-                policies[name] = straight
+        agent, policies = single_learner_policies(sc, agent, "the single-agent env")
         self.scenario = sc
         self.agent = agent
         self.render_mode = render_mode
@@ -126,9 +108,7 @@ class AcasGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._np_random_seed = self.parallel_env.np_random_seed
         return obs[self.agent], infos[self.agent]
 
-    def step(
-        self, action: np.ndarray
-    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         acts = self._action_dict
         acts[self.agent] = action
         obs, rew, term, trunc, infos = self.scripted_agents.step(acts)

@@ -102,6 +102,41 @@ def make_policy(name: str, aircraft: AircraftSpec, scenario: Scenario) -> Policy
     return policy
 
 
+def single_learner_policies(
+    scenario: Scenario, agent: str | None, what: str
+) -> tuple[str, dict[str, Policy]]:
+    """Pick the one learning aircraft and the policies that fly every other aircraft.
+
+    ``agent`` defaults to the scenario's only learning aircraft; other learning aircraft fly
+    straight (the paper's baseline), scripted ones their scenario policy. ``what`` names the
+    caller in the error raised when the choice is ambiguous or unknown.
+
+    Returns:
+        (the learning aircraft's name, ``{other aircraft: Policy}``).
+    """
+    from acas_marl.errors import UserError
+
+    sc = scenario
+    learners = sc.learning_agents
+    if agent is None:
+        if len(learners) != 1:
+            raise UserError(
+                f"scenario {sc.name!r} has {len(learners)} learning aircraft {learners}; "
+                f"{what} needs exactly one, or agent=NAME to pick one"
+            )
+        agent = learners[0]
+    elif agent not in sc.agents:
+        raise UserError(
+            f"agent {agent!r} is not an aircraft of scenario {sc.name!r}; it has {sc.agents}"
+        )
+    policies = scenario_policies(sc)
+    policies.pop(agent, None)
+    for name in learners:
+        if name != agent:
+            policies[name] = make_policy("straight", sc.aircraft[sc.index(name)], sc)
+    return agent, policies
+
+
 def scenario_policies(scenario: Scenario) -> dict[str, Policy]:
     """The scripted policy of every aircraft whose control is not ``learn``."""
     return {

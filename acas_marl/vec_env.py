@@ -37,7 +37,7 @@ from acas_marl.core import (
 )
 from acas_marl.env import GOAL_KEYS, INFO_KEYS
 from acas_marl.errors import UserError
-from acas_marl.policies import Policy, StraightFlight, scenario_policies
+from acas_marl.policies import Policy, single_learner_policies
 from acas_marl.scenario import Scenario, resolve_scenario
 
 
@@ -110,25 +110,7 @@ class BatchedVecEnv(VecEnv):
         sc = resolve_scenario(scenario)
         if overrides:
             sc = sc.with_overrides(**overrides)
-        learners = sc.learning_agents
-        if agent is None:
-            if len(learners) != 1:
-                raise UserError(
-                    f"scenario {sc.name!r} has {len(learners)} learning aircraft {learners}; "
-                    "the batched vector env needs exactly one, or agent=NAME to pick one"
-                )
-            agent = learners[0]
-        elif agent not in sc.agents:
-            raise UserError(
-                f"agent {agent!r} is not an aircraft of scenario {sc.name!r}; it has {sc.agents}"
-            )
-        scripted: dict[str, Policy] = scenario_policies(sc)
-        scripted.pop(agent, None)
-        for name in learners:
-            if name != agent:
-                straight = StraightFlight()
-                straight.bind(sc.aircraft[sc.index(name)], sc)
-                scripted[name] = straight
+        agent, scripted = single_learner_policies(sc, agent, "the batched vector env")
         if policies is not None:
             unknown = [a for a in policies if a not in sc.agents or a == agent]
             if unknown:
