@@ -63,6 +63,22 @@ def heading_change(res: Any) -> np.ndarray:
     return np.nansum(np.abs(d), axis=1)
 
 
+def max_offset(res: Any) -> np.ndarray:
+    """Largest distance (m) of each recorded episode's aircraft from the straight line along its
+    initial heading (where it would have flown without manoeuvring), shape (K, N)."""
+    from acas_marl.evaluation import TRAJECTORY_FIELDS
+
+    traj = res.trajectories
+    if traj is None:
+        return np.zeros((0, len(res.scenario.aircraft)))
+    f = TRAJECTORY_FIELDS
+    x = traj[:, :, :, f.index("x")].astype(np.float64)
+    y = traj[:, :, :, f.index("y")].astype(np.float64)
+    psi0 = np.radians(traj[:, :1, :, f.index("psi")].astype(np.float64))
+    off = -(x - x[:, :1]) * np.sin(psi0) + (y - y[:, :1]) * np.cos(psi0)
+    return np.nanmax(np.abs(off), axis=1)
+
+
 def _mean(x: np.ndarray) -> float | None:
     x = x[np.isfinite(x)]
     return float(x.mean()) if x.size else None
@@ -100,6 +116,7 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
     min_sep = policy.acc[:, :, _acc("min_d_sep")].min(axis=1)
     extra = np.full((n, len(sc.aircraft)), np.nan)
     dpsi = heading_change(policy)
+    offset = max_offset(policy)
     K = dpsi.shape[0]
     aircraft: dict[str, Any] = {}
     for i, ac in enumerate(sc.aircraft):
@@ -121,6 +138,7 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
             "extra_time_s": _mean(extra[:, i] / ac.speed),
             "min_d_sep_m": _mean(policy.metric("min_d_sep", i)),
             "heading_change_deg": _mean(dpsi[:, i]),
+            "max_offset_m": _mean(offset[:, i]),
             "mean_abs_a_lat_g": _mean(a_lat),
             "manoeuvre_episodes": K,
         }
@@ -178,13 +196,14 @@ def format_per_aircraft(s: Mapping[str, Any]) -> str:
         f"  min separation mean / p05    {s['min_d_sep_m']['mean']:.1f} / "
         f"{s['min_d_sep_m']['p05']:.1f} m",
         f"  {'aircraft':<12}{'goal':>8}{'coll.':>7}{'timeout':>8}{'extra path':>12}"
-        f"{'extra time':>11}{'dpsi':>9}{'|a_lat|':>9}",
+        f"{'extra time':>11}{'offset':>9}{'dpsi':>9}{'|a_lat|':>9}",
     ]
     for name, a in s["aircraft"].items():
         o = a["outcomes"]
         lines.append(
             f"  {name:<12}{o['goal']:>8}{o['collision']:>7}{o['timeout']:>8}"
             f"{_num(a['extra_path_m']):>10} m{_num(a['extra_time_s'], '.2f'):>9} s"
+            f"{_num(a['max_offset_m']):>7} m"
             f"{_num(a['heading_change_deg']):>7} °{_num(a['mean_abs_a_lat_g'], '.2f'):>7} g"
         )
     return "\n".join(lines)
@@ -249,10 +268,11 @@ def study(
 def markdown_table(results: Mapping[str, Any]) -> str:
     """The study's table in Markdown."""
     rows = [
-        "| regime | P(NMAC) [95 % CI] | CRR vs both straight [95 % CI] | both at goal | "
-        "extra path 0 / 1 / total (m) | heading change 0 / 1 (deg) | mean abs a_lat 0 / 1 (g) | "
-        "min sep. mean (m) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| regime | P(NMAC) [95 % CI] | CRR vs both straight [95 % CI] | goal 0 / 1 | "
+        "both at goal | "
+        "extra path 0 / 1 / total (m) | max offset from straight track 0 / 1 (m) | "
+        "heading change 0 / 1 (deg) | mean abs a_lat 0 / 1 (g) | min sep. mean (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     entries = [("both straight", results["baseline"])] + [
         (REGIMES.get(k, k), v) for k, v in results["regimes"].items()
@@ -264,9 +284,11 @@ def markdown_table(results: Mapping[str, Any]) -> str:
             f"| {label} | {_pct_ci(s['p_nmac'], s['p_nmac_ci95'])} | "
             f"{_num(s['crr'], '.3f')} [{_num(s['crr_ci95'][0], '.3f')}, "
             f"{'inf' if hi is None else format(hi, '.3f')}] | "
+            f"{100 * a0['p_goal']:.1f} % / {100 * a1['p_goal']:.1f} % | "
             f"{_pct_ci(s['p_all_goal'], s['p_all_goal_ci95'])} | "
             f"{_num(a0['extra_path_m'])} / {_num(a1['extra_path_m'])} / "
             f"{_num(s['total_extra_path_m'])} | "
+            f"{_num(a0['max_offset_m'])} / {_num(a1['max_offset_m'])} | "
             f"{_num(a0['heading_change_deg'])} / {_num(a1['heading_change_deg'])} | "
             f"{_num(a0['mean_abs_a_lat_g'], '.2f')} / {_num(a1['mean_abs_a_lat_g'], '.2f')} | "
             f"{s['min_d_sep_m']['mean']:.1f} |"
@@ -306,7 +328,8 @@ def study_figures(results: Mapping[str, Any], tracks: Mapping[str, Any], folder:
     names = list(results["baseline"]["aircraft"])[:2]
     for metric, ylabel, fname in (
         ("extra_path_m", "extra path to goal (m)", "extra_path.png"),
-        ("mean_abs_a_lat_g", "mean |a_lat| (g)", "who_manoeuvres.png"),
+        ("mean_abs_a_lat_g", "mean |a_lat| (g)", "mean_abs_a_lat.png"),
+        ("max_offset_m", "max offset from straight track (m)", "who_manoeuvres.png"),
     ):
         fig, ax = plt.subplots(figsize=(6, 3.5))
         w = 0.38

@@ -476,6 +476,7 @@ def test_per_aircraft_summary_hand_checked() -> None:
     assert s["p_nmac"] == 0.0 and s["crr"] is None and s["p_all_goal"] == 1.0
     for a in s["aircraft"].values():
         assert a["heading_change_deg"] == 0.0 and a["mean_abs_a_lat_g"] == 0.0
+        assert a["max_offset_m"] == pytest.approx(0.0, abs=1e-3)
         # straight to the goal circle: the extra path is below one step (0.4 m) plus the
         # detour of a +-3 deg heading error
         assert -0.1 < a["extra_path_m"] < 1.0
@@ -489,6 +490,9 @@ def test_per_aircraft_summary_hand_checked() -> None:
         assert a["outcomes"]["timeout"] == 20
         assert a["mean_abs_a_lat_g"] == pytest.approx(2.0, rel=1e-3)
         assert a["heading_change_deg"] == pytest.approx(rate_deg * 0.5, rel=1e-3)
+        # on a circle of radius V / omega: the offset after turning by theta is r (1 - cos theta)
+        r, theta = 40.0 / np.radians(rate_deg), np.radians(rate_deg) * 0.5
+        assert a["max_offset_m"] == pytest.approx(r * (1 - np.cos(theta)), rel=1e-2)
         assert a["extra_path_m"] is None  # no goal reached
     assert "ownship_1" in format_per_aircraft(s2)
     # the crossing pair flown straight collides: P(NMAC) and the CRR interval against itself
@@ -572,6 +576,20 @@ def test_cli_train_and_evaluate_cooperative_pair(tmp_path: Path) -> None:
     # every aircraft's outcome is counted
     for a in per["aircraft"].values():
         assert sum(a["outcomes"].values()) == 20
+    # the study driver of docs/cooperative.md on the same tiny run
+    from acas_marl.marl_eval import markdown_table, study
+
+    res = study({"a": run, "c": run}, episodes=10, figures=tmp_path / "fig")
+    table = markdown_table(res).splitlines()
+    assert len(table) == 2 + 3 and table[2].startswith("| both straight |")
+    assert res["regimes"]["a"]["aircraft"]["ownship_1"]["heading_change_deg"] == 0.0
+    assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == [
+        "extra_path.png",
+        "mean_abs_a_lat.png",
+        "p_nmac.png",
+        "tracks.png",
+        "who_manoeuvres.png",
+    ]
 
 
 def test_cli_train_rejects_batched_with_several_learners(tmp_path: Path) -> None:
