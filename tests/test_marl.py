@@ -617,3 +617,29 @@ def test_cli_train_rejects_batched_with_several_learners(tmp_path: Path) -> None
         timeout=120,
     )
     assert proc.returncode == 2 and "--vec batched" in proc.stderr
+
+
+def test_k1_observation_is_the_papers_vector() -> None:
+    """With one intruder and K = 1 the observation is eq. 21 with the authors' scaling."""
+    sc = acas_marl.paper()
+    env = acas_marl.parallel_env(sc)
+    obs, infos = env.reset(seed=5)
+    T, V, D = sc.t_episode, 40.0, sc.airspace.diagonal
+    d_goal0 = infos["ownship"]["d_goal"]
+    rng = np.random.default_rng(1)
+    for _ in range(150):
+        o, i = obs["ownship"], infos["ownship"]
+        want = [
+            i["t"] / T,
+            i["psi"] / 360.0,
+            i["d_dev"] / (V * T),
+            i["d_goal"] / (d_goal0 + V * T),
+            i["phi_goal"] / 360.0,
+            i["d_sep"] / (D + 2 * V * T),
+            i["d_cpa"] / D,
+            i["v_closing"] / (2 * V),
+        ]
+        assert np.allclose(o, want, rtol=1e-5, atol=1e-6)
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step({a: rng.uniform(-1, 1, 1) for a in env.agents})
