@@ -53,7 +53,15 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.wrappers import BaseParallelWrapper, BlackDeathParallelV4
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+try:
+    from pettingzoo.utils.wrappers import BlackDeathParallelV4
+except ImportError as exc:  # pragma: no cover - older PettingZoo
+    raise ImportError(
+        "acas_marl.marl needs PettingZoo's BlackDeathParallelV4 (pettingzoo 1.28 has it; "
+        "`pip install 'pettingzoo>=1.28'`)"
+    ) from exc
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
