@@ -66,7 +66,8 @@ PPO_KEYS = (
     "sde_sample_freq", "target_kl", "stats_window_size", "policy_kwargs",
 )
 #: Further keys of a hyperparameter file (rl-baselines3-zoo's names, and ``timeout``).
-OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "timeout", "normalize")
+OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "timeout", "normalize",
+              "eval_episodes")
 #: How PPO treats an episode that ran out of time (see :func:`timeout_is_terminal`).
 TIMEOUT_MODES = ("bootstrap", "terminal")
 #: ``policy_kwargs`` keys accepted (plain values only).
@@ -506,6 +507,12 @@ def _positive(name: str, value: int | None) -> None:
         raise UserError(f"{name} must be a positive integer, got {value}")
 
 
+def _positive_int(value: Any, name: str) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise UserError(f"{name} must be a positive integer, got {value!r}")
+    return value
+
+
 def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     """All settings of a new run, from the options and the hyperparameter file."""
     for name in ("steps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
@@ -547,7 +554,8 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs,
         "vec": args.vec or "dummy", "timeout": timeout, "normalize_reward": normalize,
         "eval_freq": args.eval_freq or PAPER_EVAL_FREQ,
-        "eval_episodes": args.eval_episodes or PAPER_EVAL_EPISODES,
+        "eval_episodes": args.eval_episodes or _positive_int(
+            hp.get("eval_episodes", PAPER_EVAL_EPISODES), f"{where}: eval_episodes"),
         "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
     }
 

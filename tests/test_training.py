@@ -246,8 +246,10 @@ def test_timeout_mode(mode: str) -> None:
 def test_shipped_hyperparams_by_name(tmp_path: Path) -> None:
     assert "replication" in training.shipped_hyperparams()
     settings = training._resolve_settings(_parse(["--hyperparams", "replication"]))
-    assert settings["timeout"] == "terminal"
-    assert settings["ppo_kwargs"] == {}  # SB3's defaults, as in the paper
+    assert settings["timeout"] == "terminal" and settings["eval_episodes"] == 100
+    assert settings["ppo_kwargs"] == {"batch_size": 256}
+    assert settings["steps"] == 2**21 and settings["n_envs"] == 8
+    assert settings["normalize_reward"] is True
     assert settings["scenario"].dt == pytest.approx(0.1)
     assert settings["scenario"].observation.heading_encoding == "sincos"
     settings = training._resolve_settings(_parse(["--hyperparams", "replication", "--timeout",

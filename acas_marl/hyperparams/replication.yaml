@@ -1,7 +1,11 @@
 # The configuration of the shipped policy (docs/replication.md): the paper's protocol (SB3 PPO,
 # evaluation every 2^15 steps keeping the best model) with the documented changes below.
-#   acas-marl train --hyperparams replication --eval-episodes 100 --seed 0
+#   acas-marl train --hyperparams replication --seed 0
 acas_marl/Acas2D-v0:
+  # 100 evaluation episodes every 2^15 steps (the paper: 10): ten cannot tell a 90 % policy
+  # from a 100 % one (0.9^10 = 35 % of its evaluations are 10/10), and the best model is
+  # chosen by them. (--eval-episodes overrides it.)
+  eval_episodes: 100
   # 2^21 steps in 8 environments: twice the paper's budget, collected in batches of 16,384.
   n_timesteps: 2097152
   n_envs: 8
