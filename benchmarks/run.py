@@ -235,17 +235,21 @@ def section_b(cfg: argparse.Namespace) -> list[Row]:
 
 
 # --- (c) evaluation --------------------------------------------------------------------------
-def _sb3_controller(ev: Any) -> tuple[Any, str]:
-    """The pretrained policy if one ships, else an untrained PPO MlpPolicy (same network)."""
+def _sb3_controller(ev: Any) -> tuple[Any, str, Any]:
+    """The pretrained policy and the scenario it was trained on (its record beside it) if one
+    ships, else an untrained PPO MlpPolicy (same network) on the paper scenario."""
     from stable_baselines3 import PPO
 
     from acas_marl import pretrained
     from acas_marl.vec_env import BatchedVecEnv
 
     if "paper" in pretrained.available():
-        return ev.load_policy(pretrained.path("paper"), acas_marl.paper()), "pretrained (paper)"
-    model = PPO("MlpPolicy", BatchedVecEnv("paper", 1), seed=0, device="cpu")
-    return ev.SB3Controller(model, "untrained"), "untrained PPO MlpPolicy (default network)"
+        path = pretrained.path("paper")
+        sc, _ = ev.resolve_scenario_arg(None, path)
+        return ev.load_policy(path, sc), "pretrained (paper)", sc
+    sc = acas_marl.paper()
+    model = PPO("MlpPolicy", BatchedVecEnv(sc, 1), seed=0, device="cpu")
+    return ev.SB3Controller(model, "untrained"), "untrained PPO MlpPolicy (default network)", sc
 
 
 def section_c(cfg: argparse.Namespace) -> list[Row]:
@@ -259,6 +263,7 @@ def section_c(cfg: argparse.Namespace) -> list[Row]:
             "policy_controllers",
             "SB3Controller",
             "load_policy",
+            "resolve_scenario_arg",
         )
         missing = [n for n in needed if not hasattr(ev, n)]
         if missing:
@@ -266,14 +271,13 @@ def section_c(cfg: argparse.Namespace) -> list[Row]:
     except ImportError as exc:
         print(f"  (c) skipped: {exc}")
         return []
-    sc = acas_marl.paper()
-    ctrl, label = _sb3_controller(ev)
+    ctrl, label, sc = _sb3_controller(ev)
     rows: list[Row] = []
     for who, controllers, n_ref in (
         ("baseline (straight flight)", ev.baseline_controllers(sc), cfg.ref_episodes * 4),
         (f"SB3 policy: {label}", ev.policy_controllers(sc, ctrl), cfg.ref_episodes),
     ):
-        sec = f"(c) evaluation, {who}"
+        sec = f"(c) evaluation at dt = {sc.dt:g} s, {who}"
         n_bat = cfg.batched_episodes
         seeds_ref = np.arange(n_ref)
         seeds_bat = np.arange(n_bat)
