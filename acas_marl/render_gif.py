@@ -27,9 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenario name or YAML path (default: the scenario.yaml beside the "
                              "policy if there is one, else paper)")
     parser.add_argument("--out", default="encounter.gif", help="GIF file (default encounter.gif)")
-    parser.add_argument("--frame-every", type=int, default=5,
-                        help="draw every n-th simulation step (default 5: 20 frames per "
-                             "simulated second at dt = 0.01 s)")
+    parser.add_argument("--frame-every", type=int, default=None,
+                        help="draw every n-th simulation step (default: 20 frames per "
+                             "simulated second, i.e. 5 at dt = 0.01 s and 1 at dt = 0.1 s)")
     parser.add_argument("--fps", type=float, default=20.0,
                         help="GIF frames per second (default 20: real time with the defaults)")
     parser.add_argument("--width", type=int, default=640, help="frame width in pixels")
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         resolve_scenario_arg,
     )
 
-    if args.frame_every < 1:
+    if args.frame_every is not None and args.frame_every < 1:
         raise UserError(f"--frame-every must be >= 1, got {args.frame_every}")
     if args.fps <= 0:
         raise UserError(f"--fps must be positive, got {args.fps}")
@@ -116,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--out {args.out}: the file name must end in .gif")
     if not out.parent.exists():
         raise UserError(f"--out {args.out}: directory {str(out.parent)!r} does not exist")
-    frames, outcome = render_encounter(sc, ctrls, args.seed, args.frame_every, args.width)
+    frame_every = args.frame_every or max(1, round(0.05 / sc.dt))
+    frames, outcome = render_encounter(sc, ctrls, args.seed, frame_every, args.width)
     write_gif(frames, out, args.fps)
     summary = ", ".join(f"{a}: {o}" for a, o in outcome.items())
     print(f"wrote {out} ({len(frames)} frames; {summary})")
