@@ -729,6 +729,7 @@ class Core:
         self._old = np.zeros((N, 2))
         self._vel = np.zeros((N, 2))
         self._flags = np.zeros(N, dtype=np.int64)
+        self._policy_inputs: dict[int, dict[str, np.ndarray]] = {}
 
     def reset(self, init: np.ndarray, idx: np.ndarray | None = None) -> None:
         """Start encounters ``idx`` (default: all) from ``init`` of shape (len(idx), N, 3)."""
@@ -789,6 +790,10 @@ class Core:
     def policy_input(self, index: int) -> dict[str, np.ndarray]:
         """Views of aircraft ``index``'s raw outputs, name -> array of shape (E,), for policies.
 
-        The views stay valid: the core updates its arrays in place.
+        The views stay valid: the core updates its arrays in place, so they are built once.
         """
-        return {name: self.O[:, index, k] for k, name in enumerate(OUTPUT_FIELDS)}
+        views = self._policy_inputs.get(index)
+        if views is None:
+            views = {name: self.O[:, index, k] for k, name in enumerate(OUTPUT_FIELDS)}
+            self._policy_inputs[index] = views
+        return views
