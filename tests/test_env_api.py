@@ -239,3 +239,16 @@ def test_a_scenario_built_in_python_is_validated():
     bad = replace(sc, aircraft=(replace(sc.aircraft[0], speed=-40.0), sc.aircraft[1]))
     with pytest.raises(ScenarioError, match="speed"):
         acas_marl.parallel_env(bad)
+
+
+@pytest.mark.parametrize("name", acas_marl.scenario_io.list_scenarios())
+def test_observations_inside_space_for_every_shipped_scenario(name):
+    """The space's bounds follow from the physics; random flying must never leave them."""
+    env = acas_marl.parallel_env(scenario=name)
+    rng = np.random.default_rng(1)
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        while env.agents:
+            for a, o in obs.items():
+                assert env.observation_space(a).contains(o), (name, a, o)
+            obs, *_ = env.step({a: rng.uniform(-1, 1, 1) for a in env.agents})
