@@ -96,7 +96,8 @@ class AcasParallelEnv(ParallelEnv):
     ``|d_dev| <= D_devmax = d_goal(0) / 2``, else 0 (eq. 29 as intended), and
     ``R_dgoal = min(1, (1 - d_goal / d_goalmax)^4)`` (eq. 30 as intended). An aircraft without a
     goal gets 0. With ``reward_mode="shared"`` every learning aircraft with a goal receives the
-    mean of those aircraft's rewards. The reward at reset is 0.
+    mean reward of those still flying at the start of the step (terminal rewards included).
+    The reward at reset is 0.
 
     ## Starting State
     Drawn from the scenario's encounter model by the env's own generator, seeded by
