@@ -13,7 +13,10 @@ same encounters (a policy and the both-straight baseline) into the multi-agent r
   recorded tracks (``record`` episodes at ``record_stride``), as ``V * |dpsi| / t_flight``.
 
 :func:`study` runs the three regimes of docs/cooperative.md on the same encounters and writes
-the table and figures: ``python -m acas_marl.marl_eval --help``.
+the tables and figures: ``python -m acas_marl.marl_eval --help``. The encounters are flown with
+the ``dt``, ``t_episode`` and observation settings the runs were trained with (a run trained
+with ``--hyperparams replication`` decides every 0.1 s with sin/cos headings), the
+both-straight baseline included (:func:`evaluation_scenario`).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -118,6 +122,7 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
     dpsi = heading_change(policy)
     offset = max_offset(policy)
     K = dpsi.shape[0]
+    speeds = np.array([ac.speed for ac in sc.aircraft], dtype=np.float64)
     aircraft: dict[str, Any] = {}
     for i, ac in enumerate(sc.aircraft):
         goal = policy.outcome[:, i] == GOAL
@@ -143,8 +148,16 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
             "manoeuvre_episodes": K,
         }
     total = np.nansum(extra[all_goal][:, with_goal], axis=1) if with_goal else np.zeros(0)
+    total_t = (
+        np.nansum(extra[all_goal][:, with_goal] / speeds[with_goal], axis=1)
+        if with_goal
+        else np.zeros(0)
+    )
     return {
         "episodes": n,
+        "dt": sc.dt,
+        "steps_mean": float(policy.steps.mean()),
+        "steps_max": int(policy.steps.max()),
         "p_nmac": nmac / n,
         "p_nmac_ci95": _ci(nmac, n),
         "nmac": nmac,
@@ -156,6 +169,7 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
         "p_all_goal": float(all_goal.mean()),
         "p_all_goal_ci95": _ci(int(all_goal.sum()), n),
         "total_extra_path_m": _mean(total),
+        "total_extra_time_s": _mean(total_t),
         "min_d_sep_m": {
             "mean": float(min_sep.mean()),
             "median": float(np.median(min_sep)),
@@ -224,6 +238,58 @@ def study_controllers(scenario: Scenario, regime: str, model_path: Path) -> dict
     return {0: ctrl, 1: ctrl}
 
 
+def run_scenario(run_dir: Path) -> Scenario:
+    """The exact scenario a training run directory was trained on (its ``scenario.yaml``, or
+    rebuilt from ``config.json``), with the settings a hyperparameter file's ``env_kwargs``
+    changed (``dt``, the observation's heading encoding, ...)."""
+    from acas_marl.errors import UserError
+    from acas_marl.training import _run_scenario
+
+    cfg = Path(run_dir) / "config.json"
+    if not cfg.is_file():
+        raise UserError(f"{str(run_dir)!r} is not a training run directory (no config.json)")
+    return _run_scenario(Path(run_dir), json.loads(cfg.read_text()))
+
+
+#: Scenario fields a training run may change (``env_kwargs``) that the evaluation must share.
+RUN_SETTINGS = ("dt", "t_episode", "observation")
+
+
+def evaluation_scenario(base: Scenario, runs: Mapping[str, Path], seeds: np.ndarray) -> Scenario:
+    """``base`` with the decision interval, episode length and observation settings the runs
+    were trained with (every run must agree), checked to draw the same encounters as every
+    run's own scenario on ``seeds``.
+
+    Raises:
+        UserError: the runs differ in those settings, or a run's scenario draws other
+            encounters than ``base``.
+    """
+    from acas_marl.errors import UserError
+    from acas_marl.evaluation import encounters
+
+    if not runs:
+        return base
+    scs = {k: run_scenario(Path(v)) for k, v in runs.items()}
+    first, sc0 = next(iter(scs.items()))
+    for k, sc in scs.items():
+        for f in RUN_SETTINGS:
+            if getattr(sc, f) != getattr(sc0, f):
+                raise UserError(
+                    f"runs {first!r} and {k!r} were trained with different {f} "
+                    f"({getattr(sc0, f)!r} vs {getattr(sc, f)!r}); the study compares them "
+                    "on one scenario"
+                )
+    sc = base.with_overrides(**{f: getattr(sc0, f) for f in RUN_SETTINGS})
+    init = encounters(sc, seeds)
+    for k, run_sc in scs.items():
+        if not np.array_equal(encounters(run_sc, seeds), init):
+            raise UserError(
+                f"run {k!r} ({str(runs[k])!r}, scenario {run_sc.name!r}) draws other "
+                f"encounters than {base.name!r}"
+            )
+    return sc
+
+
 def study(
     runs: Mapping[str, Path],
     scenario: Scenario | str = "cooperative_pair",
@@ -234,15 +300,20 @@ def study(
     model: str = "best_model.zip",
 ) -> dict[str, Any]:
     """Evaluate each regime's policy (``runs[regime]`` is its training run directory) and the
-    both-straight baseline on the encounters ``eval_seeds(seed, episodes)`` of ``scenario``."""
+    both-straight baseline on the encounters ``eval_seeds(seed, episodes)`` of ``scenario``,
+    flown with the runs' ``dt``, ``t_episode`` and observation settings
+    (:func:`evaluation_scenario`), the baseline included."""
     from acas_marl.evaluation import baseline_controllers, run_batched
     from acas_marl.seeding import eval_seeds
 
-    sc = resolve_scenario(scenario)
     seeds = eval_seeds(seed, episodes)
+    sc = evaluation_scenario(resolve_scenario(scenario), runs, np.asarray(seeds))
     base = run_batched(sc, seeds, baseline_controllers(sc), record=episodes, record_stride=1)
     results: dict[str, Any] = {
         "scenario": sc.name,
+        "dt": sc.dt,
+        "t_episode": sc.t_episode,
+        "heading_encoding": sc.observation.heading_encoding,
         "episodes": episodes,
         "seed": seed,
         "model": model,
@@ -294,6 +365,55 @@ def markdown_table(results: Mapping[str, Any]) -> str:
             f"{s['min_d_sep_m']['mean']:.1f} |"
         )
     return "\n".join(rows)
+
+
+def _entries(results: Mapping[str, Any]) -> list[tuple[str, Mapping[str, Any]]]:
+    return [("both straight", results["baseline"])] + [
+        (REGIMES.get(k, k), v) for k, v in results["regimes"].items()
+    ]
+
+
+def markdown_tables(results: Mapping[str, Any]) -> str:
+    """The study's two tables in Markdown, as docs/cooperative.md shows them: safety and
+    efficiency (with extra time and the mean episode length in steps), then who manoeuvres
+    (with every aircraft's outcome counts)."""
+    safety = [
+        "| regime | P(NMAC) [95 % CI] | CRR vs both straight [95 % CI] | goal 0 / 1 | "
+        "both at goal [95 % CI] | extra path 0 / 1 / total (m) | extra time 0 / 1 / total (s) | "
+        "min sep. mean (m) | steps per encounter, mean / max |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    who = [
+        "| regime | outcomes 0 (goal / coll. / timeout) | outcomes 1 (goal / coll. / timeout) | "
+        "max offset from straight track 0 / 1 (m) | heading change 0 / 1 (deg) | "
+        "mean abs a_lat 0 / 1 (g) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, s in _entries(results):
+        a0, a1 = list(s["aircraft"].values())[:2]
+        hi = s["crr_ci95"][1]
+        safety.append(
+            f"| {label} | {_pct_ci(s['p_nmac'], s['p_nmac_ci95'])} | "
+            f"{_num(s['crr'], '.3f')} [{_num(s['crr_ci95'][0], '.3f')}, "
+            f"{'inf' if hi is None else format(hi, '.3f')}] | "
+            f"{100 * a0['p_goal']:.1f} % / {100 * a1['p_goal']:.1f} % | "
+            f"{_pct_ci(s['p_all_goal'], s['p_all_goal_ci95'])} | "
+            f"{_num(a0['extra_path_m'])} / {_num(a1['extra_path_m'])} / "
+            f"{_num(s['total_extra_path_m'])} | "
+            f"{_num(a0['extra_time_s'], '.2f')} / {_num(a1['extra_time_s'], '.2f')} / "
+            f"{_num(s.get('total_extra_time_s'), '.2f')} | "
+            f"{s['min_d_sep_m']['mean']:.1f} | "
+            f"{_num(s.get('steps_mean'))} / {s.get('steps_max', '-')} |"
+        )
+        o0, o1 = a0["outcomes"], a1["outcomes"]
+        who.append(
+            f"| {label} | {o0['goal']} / {o0['collision']} / {o0['timeout']} | "
+            f"{o1['goal']} / {o1['collision']} / {o1['timeout']} | "
+            f"{_num(a0['max_offset_m'])} / {_num(a1['max_offset_m'])} | "
+            f"{_num(a0['heading_change_deg'])} / {_num(a1['heading_change_deg'])} | "
+            f"{_num(a0['mean_abs_a_lat_g'], '.2f')} / {_num(a1['mean_abs_a_lat_g'], '.2f')} |"
+        )
+    return "\n".join(safety) + "\n\n" + "\n".join(who)
 
 
 def study_figures(results: Mapping[str, Any], tracks: Mapping[str, Any], folder: Path) -> None:
@@ -381,7 +501,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--scenario",
         default="cooperative_pair",
-        help="scenario the encounters come from (default: cooperative_pair)",
+        help="scenario the encounters come from (default: cooperative_pair); it is flown with "
+        "the dt, t_episode and observation settings the runs were trained with",
     )
     parser.add_argument("--episodes", type=int, default=2000, help="encounters (default 2000)")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
@@ -394,8 +515,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--figures", type=Path, default=None, help="folder for the PNGs")
     args = parser.parse_args(argv)
     runs = {k: getattr(args, k) for k in REGIMES if getattr(args, k) is not None}
-    res = study(runs, args.scenario, args.episodes, args.seed, args.out, args.figures, args.model)
-    print(markdown_table(res))
+    from acas_marl.errors import UserError
+
+    try:
+        res = study(
+            runs, args.scenario, args.episodes, args.seed, args.out, args.figures, args.model
+        )
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"scenario {res['scenario']}, dt {res['dt']} s, heading encoding "
+          f"{res['heading_encoding']}, {res['episodes']} encounters\n")
+    print(markdown_tables(res))
     return 0
 
 
