@@ -1,6 +1,6 @@
-# The configuration of the shipped policy (docs/replication.md): the paper's protocol (SB3 PPO,
-# evaluation every 2^15 steps keeping the best model) with the documented changes below.
-#   acas-marl train --hyperparams replication --seed 0
+# Ablation of docs/replication.md: acas_marl/hyperparams/replication.yaml with the paper's
+# psi/360 heading encoding instead of sin/cos (the only change).
+#   acas-marl train --hyperparams docs/replication/ablation_psi360.yaml --seed 0 --out runs/ablation-psi360-s0
 acas_marl/Acas2D-v0:
   # 100 evaluation episodes every 2^15 steps (the paper: 10): ten cannot tell a 90 % policy
   # from a 100 % one (0.9^10 = 35 % of its evaluations are 10/10), and the best model is
