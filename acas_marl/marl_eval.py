@@ -336,37 +336,6 @@ def study(
     return results
 
 
-def markdown_table(results: Mapping[str, Any]) -> str:
-    """The study's table in Markdown."""
-    rows = [
-        "| regime | P(NMAC) [95 % CI] | CRR vs both straight [95 % CI] | goal 0 / 1 | "
-        "both at goal | "
-        "extra path 0 / 1 / total (m) | max offset from straight track 0 / 1 (m) | "
-        "heading change 0 / 1 (deg) | mean abs a_lat 0 / 1 (g) | min sep. mean (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    entries = [("both straight", results["baseline"])] + [
-        (REGIMES.get(k, k), v) for k, v in results["regimes"].items()
-    ]
-    for label, s in entries:
-        a0, a1 = list(s["aircraft"].values())[:2]
-        hi = s["crr_ci95"][1]
-        rows.append(
-            f"| {label} | {_pct_ci(s['p_nmac'], s['p_nmac_ci95'])} | "
-            f"{_num(s['crr'], '.3f')} [{_num(s['crr_ci95'][0], '.3f')}, "
-            f"{'inf' if hi is None else format(hi, '.3f')}] | "
-            f"{100 * a0['p_goal']:.1f} % / {100 * a1['p_goal']:.1f} % | "
-            f"{_pct_ci(s['p_all_goal'], s['p_all_goal_ci95'])} | "
-            f"{_num(a0['extra_path_m'])} / {_num(a1['extra_path_m'])} / "
-            f"{_num(s['total_extra_path_m'])} | "
-            f"{_num(a0['max_offset_m'])} / {_num(a1['max_offset_m'])} | "
-            f"{_num(a0['heading_change_deg'])} / {_num(a1['heading_change_deg'])} | "
-            f"{_num(a0['mean_abs_a_lat_g'], '.2f')} / {_num(a1['mean_abs_a_lat_g'], '.2f')} | "
-            f"{s['min_d_sep_m']['mean']:.1f} |"
-        )
-    return "\n".join(rows)
-
-
 def _entries(results: Mapping[str, Any]) -> list[tuple[str, Mapping[str, Any]]]:
     return [("both straight", results["baseline"])] + [
         (REGIMES.get(k, k), v) for k, v in results["regimes"].items()

@@ -582,11 +582,12 @@ def test_cli_train_and_evaluate_cooperative_pair(tmp_path: Path) -> None:
     for a in per["aircraft"].values():
         assert sum(a["outcomes"].values()) == 20
     # the study driver of docs/cooperative.md on the same tiny run
-    from acas_marl.marl_eval import markdown_table, study
+    from acas_marl.marl_eval import markdown_tables, study
 
     res = study({"a": run, "c": run}, episodes=10, figures=tmp_path / "fig")
-    table = markdown_table(res).splitlines()
-    assert len(table) == 2 + 3 and table[2].startswith("| both straight |")
+    for table in markdown_tables(res).split("\n\n"):  # safety/efficiency, then who manoeuvres
+        lines = table.splitlines()
+        assert len(lines) == 2 + 3 and lines[2].startswith("| both straight |")
     assert res["regimes"]["a"]["aircraft"]["ownship_1"]["heading_change_deg"] == 0.0
     assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == [
         "extra_path.png",
