@@ -649,3 +649,47 @@ def test_k1_observation_is_the_papers_vector() -> None:
         if not env.agents:
             break
         obs, _, _, _, infos = env.step({a: rng.uniform(-1, 1, 1) for a in env.agents})
+
+
+def _fake_run(path: Path, scenario: Any) -> Path:
+    """A run directory as `acas-marl train` leaves it, as far as the study driver reads it."""
+    import json
+
+    from acas_marl.scenario_io import save_scenario
+
+    path.mkdir()
+    save_scenario(scenario, path / "scenario.yaml")
+    (path / "config.json").write_text(json.dumps({"scenario_file": "scenario.yaml"}))
+    return path
+
+
+def test_study_flies_the_runs_settings_and_refuses_mixed_ones(tmp_path: Path) -> None:
+    """The study evaluates every regime, and the both-straight baseline, at the dt and
+    observation the runs were trained with, and refuses runs that disagree or draw other
+    encounters."""
+    from dataclasses import replace
+
+    from acas_marl.errors import UserError
+    from acas_marl.marl_eval import evaluation_scenario
+    from acas_marl.scenario_io import load_scenario
+
+    base = load_scenario("cooperative_pair")
+    obs = replace(base.observation, heading_encoding="sincos")
+    fast = base.with_overrides(dt=0.1, observation=obs)
+    seeds = np.arange(5)
+    a = _fake_run(tmp_path / "a", fast)
+    b = _fake_run(tmp_path / "b", replace(fast, reward_mode="independent"))
+    sc = evaluation_scenario(base, {"a": a, "b": b}, seeds)
+    assert sc.dt == 0.1 and sc.observation.heading_encoding == "sincos"
+    assert sc.reward_mode == base.reward_mode  # only the training settings are taken over
+
+    slow = _fake_run(tmp_path / "slow", base)
+    with pytest.raises(UserError, match="different dt"):
+        evaluation_scenario(base, {"a": a, "slow": slow}, seeds)
+
+    ac0 = fast.aircraft[0]
+    moved_start = replace(ac0.start, x=ac0.start.x + 10.0)
+    moved = replace(fast, aircraft=(replace(ac0, start=moved_start), *fast.aircraft[1:]))
+    other = _fake_run(tmp_path / "other", moved)
+    with pytest.raises(UserError, match="draws other encounters"):
+        evaluation_scenario(base, {"a": a, "other": other}, seeds)
