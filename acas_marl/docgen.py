@@ -16,8 +16,8 @@ HEADER = (
 
 
 def render() -> str:
-    from acas_marl.env import AcasParallelEnv
-    from acas_marl.gym_env import AcasGymEnv
+    from acas_marl.envs.parallel import AcasParallelEnv
+    from acas_marl.envs.single_agent import AcasGymEnv
 
     parts = [HEADER]
     for title, cls in (

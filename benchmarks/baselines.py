@@ -284,7 +284,7 @@ def check_against_core(n: int = 64, steps: int = 700, seed: int = 0) -> float:
     difference of an observation or reward (raises if they disagree beyond rounding)."""
     from gymnasium.utils import seeding
 
-    from acas_marl.core import O_REWARD, Core
+    from acas_marl.sim.core import O_REWARD, Core
 
     sc = acas_marl.paper()
     init = np.stack([sc.sample_encounter(seeding.np_random(seed + k)[0]) for k in range(n)])

@@ -3,7 +3,7 @@
 SB3 PPO (default hyperparameters, one torch thread, CPU) learns for ``--steps`` steps on
 
 * ``acas``: ``acas_marl/Acas2D-v0`` (``AcasGymEnv`` + SB3 ``Monitor``) in a ``DummyVecEnv``,
-* ``batched``: ``acas_marl.vec_env.BatchedVecEnv`` (when ``n_envs > 1`` and it exists),
+* ``batched``: ``acas_marl.envs.vec_env.BatchedVecEnv`` (when ``n_envs > 1`` and it exists),
 * ``trivial``: an env with the same observation and action spaces whose ``step`` does nothing
   (constant observation, zero reward, episodes of ``--episode-length`` steps), also in a
   ``DummyVecEnv`` with ``Monitor``,
@@ -56,10 +56,10 @@ def make_env(kind: str, n_envs: int, episode_length: int, seed: int) -> Any:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from acas_marl.gym_env import AcasGymEnv
+    from acas_marl.envs.single_agent import AcasGymEnv
 
     if kind == "batched":
-        from acas_marl.vec_env import BatchedVecEnv
+        from acas_marl.envs.vec_env import BatchedVecEnv
 
         return BatchedVecEnv("paper", n_envs=n_envs, seed=seed)
     if kind == "acas":
@@ -83,7 +83,7 @@ def ppo_fps(kind: str, n_envs: int, steps: int, episode_length: int, seed: int) 
 
 def env_only_fps(n_steps: int = 50_000) -> float:
     """Steps/s of the bare single-agent env at zero action (no PPO)."""
-    from acas_marl.gym_env import AcasGymEnv
+    from acas_marl.envs.single_agent import AcasGymEnv
 
     env = AcasGymEnv("paper")
     env.reset(seed=0)
@@ -112,7 +112,7 @@ def main() -> None:
     torch.set_num_threads(1)
     import acas_marl  # noqa: F401 (registers the env)
 
-    have_batched = importlib.util.find_spec("acas_marl.vec_env") is not None
+    have_batched = importlib.util.find_spec("acas_marl.envs.vec_env") is not None
     print(f"bare AcasGymEnv: {env_only_fps():,.0f} steps/s (zero action, no PPO)")
     results: dict[str, Any] = {"steps": args.steps, "repeats": args.repeats, "configs": {}}
     for n in args.n_envs:

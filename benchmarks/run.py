@@ -142,9 +142,9 @@ def section_a(cfg: argparse.Namespace) -> list[Row]:
     ]
     gym_env: Any = None
     try:
-        from acas_marl.gym_env import AcasGymEnv
+        from acas_marl.envs.single_agent import AcasGymEnv
     except ImportError:
-        print("  (a) acas_marl.gym_env not found: gym env row skipped")
+        print("  (a) acas_marl.envs.single_agent not found: gym env row skipped")
     else:
         gym_env = AcasGymEnv("paper")
         _gym_rate(gym_env, zero, 0.05, 0)
@@ -205,7 +205,7 @@ def _numpy_rate(batch: baselines.NumpyBatch, init: np.ndarray, steps: int) -> fl
 
 
 def section_b(cfg: argparse.Namespace) -> list[Row]:
-    from acas_marl.core import Core
+    from acas_marl.sim.core import Core
 
     sec = f"(b) batched core, {cfg.encounters:,} encounters, straight flight"
     worst = baselines.check_against_core(n=16 if cfg.quick else 64, steps=700)
@@ -223,7 +223,7 @@ def section_b(cfg: argparse.Namespace) -> list[Row]:
         Row(sec, "plain numpy, same dynamics", r_np, "enc-steps/s"),
         Row(
             sec,
-            "acas_marl.core.Core",
+            "acas_marl.sim.core.Core",
             r_core,
             "enc-steps/s",
             "plain numpy, same dynamics",
@@ -241,7 +241,7 @@ def _sb3_controller(ev: Any) -> tuple[Any, str, Any]:
     from stable_baselines3 import PPO
 
     from acas_marl import pretrained
-    from acas_marl.vec_env import BatchedVecEnv
+    from acas_marl.envs.vec_env import BatchedVecEnv
 
     if "paper" in pretrained.available():
         path = pretrained.path("paper")
@@ -417,13 +417,13 @@ def section_d(cfg: argparse.Namespace) -> list[Row]:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from acas_marl.vec_env import BatchedVecEnv
+    from acas_marl.envs.vec_env import BatchedVecEnv
 
     torch.set_num_threads(1)
     try:
-        from acas_marl.gym_env import AcasGymEnv
+        from acas_marl.envs.single_agent import AcasGymEnv
     except ImportError:
-        print("  (d) acas_marl.gym_env not found: section skipped")
+        print("  (d) acas_marl.envs.single_agent not found: section skipped")
         return []
     rollout = cfg.rollout  # samples per PPO iteration, the same for every configuration
     space = AcasGymEnv("paper").observation_space
@@ -567,7 +567,7 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
         "  rewards. Ours also returns the 20 raw info fields per agent per step (issue #2, item 6)",
         f"  and validates actions. For reference the issue quotes {ISSUE_QUOTES['minimal']} for",
         f"  such a minimal env and {ISSUE_QUOTES['authors']}.",
-        "- **(b)** `acas_marl.core.Core` with 4,096 paper encounters, zero actions, the first",
+        "- **(b)** `acas_marl.sim.core.Core` with 4,096 paper encounters, zero actions, the first",
         f"  {cfg.core_steps} steps of each repeat (live encounter-steps counted), versus",
         "  `benchmarks/baselines.py:NumpyBatch`, the same dynamics and outputs (reward, both",
         "  observations) as whole-array numpy operations. The issue quotes",

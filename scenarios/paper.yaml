@@ -1,6 +1,6 @@
 # paper: the scenario of the paper (Table 1), with the geometry of shared/paper/NOTES.md.
 # The default: acas_marl.parallel_env() and every CLI command use it. It loads to a Scenario
-# equal to acas_marl.scenario.paper(), so it gives exactly the same episodes for the same seeds.
+# equal to acas_marl.sim.scenario.paper(), so it gives exactly the same episodes for the same seeds.
 # One learning ownship flies East to its goal; one straight-flying intruder comes from the
 # North-East or South-East corner, with equal probability, towards the ownship's path.
 # Format: docs/scenarios.md.

@@ -12,7 +12,7 @@ import pytest
 from gymnasium.utils import seeding
 
 import acas_marl
-from acas_marl.core import ACTIVE, O_D_SEP, O_REWARD, O_X, OUTCOME_NAMES, Core
+from acas_marl.sim.core import ACTIVE, O_D_SEP, O_REWARD, O_X, OUTCOME_NAMES, Core
 
 SEEDS = list(range(1000))
 

@@ -16,8 +16,8 @@ from pettingzoo.test import (
 )
 
 import acas_marl
-from acas_marl.env import GOAL_KEYS, INFO_KEYS, EpisodeFinishedError
-from acas_marl.wrappers import ScriptedAgents
+from acas_marl.envs.parallel import GOAL_KEYS, INFO_KEYS, EpisodeFinishedError
+from acas_marl.envs.wrappers import ScriptedAgents
 
 ZERO = np.zeros(1, dtype=np.float32)
 
@@ -241,7 +241,7 @@ def test_a_scenario_built_in_python_is_validated():
         acas_marl.parallel_env(bad)
 
 
-@pytest.mark.parametrize("name", acas_marl.scenario_io.list_scenarios())
+@pytest.mark.parametrize("name", acas_marl.sim.scenario_io.list_scenarios())
 def test_observations_inside_space_for_every_shipped_scenario(name):
     """The space's bounds follow from the physics; random flying must never leave them."""
     env = acas_marl.parallel_env(scenario=name)

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import acas_marl
-from acas_marl.core import A_MIN_DSEP, A_PATH, COLLISION, GOAL, TIMEOUT
 from acas_marl.errors import UserError
 from acas_marl.evaluation import (
     SB3Controller,
@@ -23,9 +22,11 @@ from acas_marl.evaluation import (
     run_batched,
     run_reference,
 )
-from acas_marl.scenario import paper
+from acas_marl.evaluation.stats import clopper_pearson, rate_ratio_interval
+from acas_marl.run_record import PolicyRecord, scenario_for, training_scenario
 from acas_marl.seeding import eval_seeds
-from acas_marl.stats import clopper_pearson, rate_ratio_interval
+from acas_marl.sim.core import A_MIN_DSEP, A_PATH, COLLISION, GOAL, TIMEOUT
+from acas_marl.sim.scenario import paper
 
 MIN_DSEP = A_MIN_DSEP - A_PATH
 
@@ -120,9 +121,8 @@ def test_batched_equals_pretrained_one_encounter_200_seeds() -> None:
         pytest.skip(f"no pretrained policy: {exc}")
     if not path.is_file():
         pytest.skip("no pretrained policy file")
-    from acas_marl.evaluation import resolve_scenario_arg
-
-    sc, _ = resolve_scenario_arg(None, path)
+    sc, _ = training_scenario(path)
+    assert sc is not None
     seeds = eval_seeds(2, 200)
     ctrl = policy_controllers(sc, load_policy(path, sc))
     _assert_identical(run_batched(sc, seeds, ctrl), run_reference(sc, seeds, ctrl), exact=False)
@@ -187,7 +187,7 @@ def test_load_policy_errors(tmp_path: Path, ppo_path: Path) -> None:
     with pytest.raises(UserError, match="not a loadable"):
         load_policy(bad)
     sincos = paper().with_overrides(
-        observation=acas_marl.scenario.ObservationParams(heading_encoding="sincos")
+        observation=acas_marl.sim.scenario.ObservationParams(heading_encoding="sincos")
     )
     with pytest.raises(UserError, match="observations of size 8"):
         load_policy(ppo_path, sincos)
@@ -278,27 +278,32 @@ def test_evaluate_baseline_only(tmp_path: Path) -> None:
 
 
 def test_scenario_follows_the_policy_record(tmp_path: Path) -> None:
-    from acas_marl.evaluation import resolve_scenario_arg
-
     run = tmp_path / "run"
-    run.mkdir()
+    (run / "checkpoints").mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"scenario": "paper",
                                                  "heading_encoding": "sincos"}))
-    sc, name = resolve_scenario_arg(None, run / "best_model.zip")
-    assert (sc.name, name, sc.observation.heading_encoding) == ("paper", "paper", "sincos")
-    sc, _ = resolve_scenario_arg("paper", run / "best_model.zip")  # --scenario wins
-    assert sc.observation.heading_encoding == "paper"
-    sc, _ = resolve_scenario_arg(None, None)
-    assert sc.name == "paper"
+    sc, source = training_scenario(run / "best_model.zip")
+    assert sc is not None and source == str(run / "config.json")
+    assert (sc.name, sc.observation.heading_encoding) == ("paper", "sincos")
+    # a checkpoint inside the run directory has the run's scenario too
+    sc, source = training_scenario(run / "checkpoints" / "ckpt_000001000.zip")
+    assert sc is not None and sc.observation.heading_encoding == "sincos"
+    record = PolicyRecord("file", "x", run / "best_model.zip", sc, source)
+    assert scenario_for(None, record)[0].observation.heading_encoding == "sincos"
+    sc, name = scenario_for("paper", record)  # --scenario wins
+    assert (sc.observation.heading_encoding, name) == ("paper", "paper")
+    assert scenario_for(None, None)[0].name == "paper"
+    assert training_scenario(tmp_path / "alone.zip") == (None, None)
     # a shipped policy's record: the env_kwargs it was trained with (dt, heading encoding)
     (tmp_path / "pol.json").write_text(json.dumps({
         "scenario": "paper",
         "hyperparams": {"env_kwargs": {"dt": 0.1, "observation": {"heading_encoding": "sincos"}}},
     }))
-    sc, _ = resolve_scenario_arg(None, tmp_path / "pol.zip")
+    sc, _ = training_scenario(tmp_path / "pol.zip")
+    assert sc is not None
     assert (sc.dt, sc.max_steps, sc.observation.heading_encoding) == (0.1, 100, "sincos")
     with pytest.raises(UserError):
-        resolve_scenario_arg(str(tmp_path / "missing.yaml"), None)
+        scenario_for(str(tmp_path / "missing.yaml"))
 
 
 def test_summary_of_a_scenario_without_traffic_is_valid_json() -> None:

@@ -12,10 +12,10 @@ from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
 import acas_marl
-from acas_marl.env import EpisodeFinishedError
+from acas_marl.envs.parallel import EpisodeFinishedError
+from acas_marl.envs.single_agent import ENV_ID, AcasGymEnv
 from acas_marl.errors import UserError
-from acas_marl.gym_env import ENV_ID, AcasGymEnv
-from acas_marl.scenario import ObservationParams, paper
+from acas_marl.sim.scenario import ObservationParams, paper
 
 
 def test_registered_and_gymnasium_checker_passes() -> None:

@@ -9,19 +9,21 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import load_experiment
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import acas_marl
-from acas_marl.errors import UserError
-from acas_marl.marl import (
+from acas_marl.envs.shared_policy import (
     JointEvalEnv,
     SharedPolicyAgents,
     make_marl_vec_env,
     shared_policy_vec_env,
 )
-from acas_marl.scenario import (
+from acas_marl.envs.wrappers import ScriptedAgents
+from acas_marl.errors import UserError
+from acas_marl.sim.scenario import (
     AircraftSpec,
     Goal,
     ObservationParams,
@@ -29,7 +31,6 @@ from acas_marl.scenario import (
     StartState,
     Uniform,
 )
-from acas_marl.wrappers import ScriptedAgents
 
 
 # --- scenarios built in Python ----------------------------------------------------------------
@@ -471,8 +472,8 @@ class ConstantTurn:
 
 def test_per_aircraft_summary_hand_checked() -> None:
     from acas_marl.evaluation import baseline_controllers, run_batched
-    from acas_marl.marl_eval import format_per_aircraft, per_aircraft_summary
-    from acas_marl.scenario import G0
+    from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
+    from acas_marl.sim.scenario import G0
 
     seeds = np.arange(20)
     sc = staggered(2)
@@ -582,10 +583,10 @@ def test_cli_train_and_evaluate_cooperative_pair(tmp_path: Path) -> None:
     for a in per["aircraft"].values():
         assert sum(a["outcomes"].values()) == 20
     # the study driver of docs/cooperative.md on the same tiny run
-    from acas_marl.marl_eval import markdown_tables, study
+    cs = load_experiment("cooperative_study")
 
-    res = study({"a": run, "c": run}, episodes=10, figures=tmp_path / "fig")
-    for table in markdown_tables(res).split("\n\n"):  # safety/efficiency, then who manoeuvres
+    res = cs.study({"a": run, "c": run}, episodes=10, figures=tmp_path / "fig")
+    for table in cs.markdown_tables(res).split("\n\n"):  # safety/efficiency, then who manoeuvres
         lines = table.splitlines()
         assert len(lines) == 2 + 3 and lines[2].startswith("| both straight |")
     assert res["regimes"]["a"]["aircraft"]["ownship_1"]["heading_change_deg"] == 0.0
@@ -655,7 +656,7 @@ def _fake_run(path: Path, scenario: Any) -> Path:
     """A run directory as `acas-marl train` leaves it, as far as the study driver reads it."""
     import json
 
-    from acas_marl.scenario_io import save_scenario
+    from acas_marl.sim.scenario_io import save_scenario
 
     path.mkdir()
     save_scenario(scenario, path / "scenario.yaml")
@@ -670,8 +671,8 @@ def test_study_flies_the_runs_settings_and_refuses_mixed_ones(tmp_path: Path) ->
     from dataclasses import replace
 
     from acas_marl.errors import UserError
-    from acas_marl.marl_eval import evaluation_scenario
-    from acas_marl.scenario_io import load_scenario
+    evaluation_scenario = load_experiment("cooperative_study").evaluation_scenario
+    from acas_marl.sim.scenario_io import load_scenario
 
     base = load_scenario("cooperative_pair")
     obs = replace(base.observation, heading_encoding="sincos")

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from acas_marl.core import COLLISION, O_D_SEP, Core
-from acas_marl.physics import (
+from acas_marl.sim.core import COLLISION, O_D_SEP, Core
+from acas_marl.sim.physics import (
     advance,
     goal_geometry,
     heading_error_deg,
@@ -18,7 +18,7 @@ from acas_marl.physics import (
     relative_geometry,
     turn_rate,
 )
-from acas_marl.scenario import G0, AircraftSpec, Scenario, StartState
+from acas_marl.sim.scenario import G0, AircraftSpec, Scenario, StartState
 
 V = 40.0
 A_MAX = 4.0 * G0

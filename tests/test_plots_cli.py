@@ -74,7 +74,7 @@ def test_evaluate_plot_render(tmp_path: Path, tiny_policy: Path) -> None:
 
 
 def test_plot_training_run_dir(tmp_path: Path) -> None:
-    from acas_marl.training import EVAL_FIELDS
+    from acas_marl.training.monitor import EVAL_FIELDS
 
     run = tmp_path / "run"
     run.mkdir()

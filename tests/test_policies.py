@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import acas_marl
-from acas_marl.policies import FlyToGoal, Policy, StraightFlight, make_policy, policy_class
-from acas_marl.scenario import AircraftSpec, Goal, Scenario, StartState
-from acas_marl.wrappers import ScriptedAgents
+from acas_marl.envs.wrappers import ScriptedAgents
+from acas_marl.sim.policies import FlyToGoal, Policy, StraightFlight, make_policy, policy_class
+from acas_marl.sim.scenario import AircraftSpec, Goal, Scenario, StartState
 
 
 def _lone(psi: float) -> Scenario:
@@ -54,15 +54,15 @@ def test_straight_flight_is_zero():
 
 def test_policy_lookup_and_errors():
     assert policy_class("straight") is StraightFlight
-    assert policy_class("acas_marl.policies:FlyToGoal") is FlyToGoal
+    assert policy_class("acas_marl.sim.policies:FlyToGoal") is FlyToGoal
     with pytest.raises(ValueError, match="unknown policy 'zigzag'"):
         policy_class("zigzag")
     with pytest.raises(ValueError, match="cannot import module 'no_such_module'"):
         policy_class("no_such_module:Foo")
     with pytest.raises(ValueError, match="has no 'Nope'"):
-        policy_class("acas_marl.policies:Nope")
+        policy_class("acas_marl.sim.policies:Nope")
     with pytest.raises(ValueError, match="not a subclass"):
-        policy_class("acas_marl.scenario:Scenario")
+        policy_class("acas_marl.sim.scenario:Scenario")
     with pytest.raises(ValueError, match="needs a goal"):
         make_policy("fly_to_goal", acas_marl.paper().aircraft[1], acas_marl.paper())
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 
 from acas_marl import pretrained
+from acas_marl.envs.single_agent import AcasGymEnv
 from acas_marl.errors import UserError
-from acas_marl.gym_env import AcasGymEnv
-from acas_marl.scenario_io import load_scenario
 from acas_marl.seeding import eval_seeds
-from acas_marl.training import model_predictor, run_episodes
+from acas_marl.sim.scenario_io import load_scenario
+from acas_marl.training.monitor import model_predictor, run_episodes
 
 
 def test_path_and_record() -> None:

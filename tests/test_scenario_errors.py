@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from acas_marl.errors import ScenarioError, UserError
-from acas_marl.scenario import Uniform, paper
-from acas_marl.scenario_io import load_scenario, load_scenario_text, validate_scenario
+from acas_marl.sim.scenario import Uniform, paper
+from acas_marl.sim.scenario_io import load_scenario, load_scenario_text, validate_scenario
 
 #: A valid scenario; each case below breaks one thing in it (line numbers refer to this text).
 BASE = """\
@@ -211,9 +211,9 @@ CASES: list[tuple[str, str, str, str]] = [
     (
         "policy_class_missing",
         "control: straight",
-        "control: acas_marl.policies:NoSuchPolicy",
-        "{file}, line 13: aircraft[1].control: policy 'acas_marl.policies:NoSuchPolicy': "
-        "module 'acas_marl.policies' has no 'NoSuchPolicy' (expected 'learn', a scripted "
+        "control: acas_marl.sim.policies:NoSuchPolicy",
+        "{file}, line 13: aircraft[1].control: policy 'acas_marl.sim.policies:NoSuchPolicy': "
+        "module 'acas_marl.sim.policies' has no 'NoSuchPolicy' (expected 'learn', a scripted "
         "policy or an importable module:Class)",
     ),
     (

@@ -13,7 +13,7 @@ from gymnasium.utils import seeding
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import acas_marl
-from acas_marl.scenario import (
+from acas_marl.sim.scenario import (
     G0,
     AircraftSpec,
     Goal,
@@ -26,7 +26,7 @@ from acas_marl.scenario import (
     Uniform,
     paper,
 )
-from acas_marl.scenario_io import (
+from acas_marl.sim.scenario_io import (
     dump_scenario,
     list_scenarios,
     load_scenario,
@@ -228,7 +228,7 @@ def test_a_python_scenario_round_trips_every_feature() -> None:
     )
     other = AircraftSpec(
         name="b",
-        control="acas_marl.policies:StraightFlight",
+        control="acas_marl.sim.policies:StraightFlight",
         start=RelativeStart(
             reference="a", t_cpa=Uniform(1.0, 2.0), d_cpa=3.0, approach_angle=150.0
         ),
@@ -252,19 +252,19 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
 
 def test_docs_cover_every_key() -> None:
-    from acas_marl import scenario_io as io
+    from acas_marl.sim import scenario_parse as io
 
     text = DOCS.read_text()
     keys = (
-        io._TOP_KEYS
-        + io._AIRCRAFT_KEYS
-        + io._STATE_KEYS
-        + io._CHOICE_KEYS
-        + io._RELATIVE_KEYS
-        + io._GOAL_KEYS
-        + io._AIRSPACE_KEYS
-        + io._REWARD_KEYS
-        + io._OBSERVATION_KEYS
+        io.TOP_KEYS
+        + io.AIRCRAFT_KEYS
+        + io.STATE_KEYS
+        + io.CHOICE_KEYS
+        + io.RELATIVE_KEYS
+        + io.GOAL_KEYS
+        + io.AIRSPACE_KEYS
+        + io.REWARD_KEYS
+        + io.OBSERVATION_KEYS
         + ("uniform",)
     )
     missing = [k for k in keys if f"| `{k}` |" not in text]
@@ -279,9 +279,9 @@ def test_docs_example_is_complete_and_valid() -> None:
     sc = load_scenario_text(example, source="docs example")
     assert load_scenario_text(dump_scenario(sc)) == sc
     # every key of the format appears in the example itself
-    from acas_marl import scenario_io as io
+    from acas_marl.sim import scenario_parse as io
 
-    for key in io._TOP_KEYS + io._AIRCRAFT_KEYS + io._RELATIVE_KEYS + io._REWARD_KEYS:
+    for key in io.TOP_KEYS + io.AIRCRAFT_KEYS + io.RELATIVE_KEYS + io.REWARD_KEYS:
         if key != "a_lat_max_g" or "a_lat_max_g:" in example:
             assert f"{key}:" in example, key
 

@@ -1,4 +1,4 @@
-"""Exact intervals of acas_marl.stats against textbook values and their defining properties."""
+"""Exact intervals of acas_marl.evaluation.stats against textbook values and their defining properties."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from acas_marl.stats import (
+from acas_marl.evaluation.stats import (
     beta_ppf,
     betainc,
     binom_cdf,

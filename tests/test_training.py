@@ -15,9 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from acas_marl import training
+from acas_marl.cli import train as train_cli
+from acas_marl.envs.single_agent import ENV_ID
 from acas_marl.errors import UserError
-from acas_marl.gym_env import ENV_ID
+from acas_marl.training import envs, hyperparams, trainer
 
 #: PPO collects n_steps per env before it checks the budget: small rollouts for tiny runs.
 TINY_HP = Path(__file__).with_name("tiny_ppo.yaml")
@@ -27,12 +28,12 @@ TINY = ["--steps", "512", "--eval-freq", "256", "--eval-episodes", "2", "--check
 
 def _parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
-    training.add_arguments(parser)
+    train_cli.add_arguments(parser)
     return parser.parse_args(argv)
 
 
 def _train(argv: list[str]) -> int:
-    return training.run(_parse(argv))
+    return trainer.run(_parse(argv))
 
 
 def _cli(argv: list[str], **kw: object) -> subprocess.CompletedProcess[str]:
@@ -122,23 +123,23 @@ def test_hyperparams_zoo_style_and_flat(tmp_path: Path) -> None:
 other/Env-v0:
   n_steps: 7
 """)
-    hp = training.load_hyperparams(zoo)
+    hp = hyperparams.load_hyperparams(zoo)
     assert hp["n_envs"] == 4 and hp["n_steps"] == 512
-    kw = training.ppo_kwargs(hp)
+    kw = hyperparams.ppo_kwargs(hp)
     assert kw["learning_rate"](1.0) == pytest.approx(3e-4)
     assert kw["learning_rate"](0.5) == pytest.approx(1.5e-4)
     import torch.nn as nn
 
     assert kw["policy_kwargs"]["activation_fn"] is nn.ReLU
     assert kw["policy_kwargs"]["net_arch"] == {"pi": [32, 32], "vf": [64, 64]}
-    settings = training._resolve_settings(_parse(["--hyperparams", str(zoo)]))
+    settings = trainer._resolve_settings(_parse(["--hyperparams", str(zoo)]))
     assert settings["steps"] == 200_000 and settings["n_envs"] == 4
     assert settings["scenario"].observation.heading_encoding == "sincos"
     # options win over the file
-    settings = training._resolve_settings(_parse(["--hyperparams", str(zoo), "--n-envs", "2"]))
+    settings = trainer._resolve_settings(_parse(["--hyperparams", str(zoo), "--n-envs", "2"]))
     assert settings["n_envs"] == 2
     flat = _write(tmp_path, "n_steps: 256\nbatch_size: 32\nent_coef: 0.01\n")
-    assert training.ppo_kwargs(training.load_hyperparams(flat)) == {
+    assert hyperparams.ppo_kwargs(hyperparams.load_hyperparams(flat)) == {
         "n_steps": 256, "batch_size": 32, "ent_coef": 0.01}
 
 
@@ -161,7 +162,7 @@ other/Env-v0:
 def test_bad_hyperparams(tmp_path: Path, text: str, message: str) -> None:
     path = _write(tmp_path, text)
     with pytest.raises(UserError, match=message):
-        training._resolve_settings(_parse(["--hyperparams", str(path)]))
+        trainer._resolve_settings(_parse(["--hyperparams", str(path)]))
 
 
 def test_resume_keeps_timestep_count(tmp_path: Path) -> None:
@@ -184,7 +185,7 @@ def test_resume_keeps_timestep_count(tmp_path: Path) -> None:
 
 
 def test_batched_vec_env(tmp_path: Path) -> None:
-    pytest.importorskip("acas_marl.vec_env")
+    pytest.importorskip("acas_marl.envs.vec_env")
     out = tmp_path / "run"
     assert _train([*TINY, "--n-envs", "4", "--vec", "batched", "--out", str(out)]) == 0
     rows = list(csv.DictReader((out / "evaluations.csv").open()))
@@ -231,10 +232,10 @@ def test_interrupt_leaves_loadable_best_model(tmp_path: Path, sig: signal.Signal
 def test_timeout_mode(mode: str) -> None:
     import numpy as np
 
-    from acas_marl.scenario import paper
+    from acas_marl.sim.scenario import paper
 
     sc = paper().with_overrides(max_cycles=3)
-    venv = training.make_train_env(sc, 2, "dummy", mode)
+    venv = envs.make_train_env(sc, 2, "dummy", mode)
     venv.reset()
     for _ in range(3):
         _, _, dones, infos = venv.step(np.zeros((2, 1), np.float32))
@@ -244,20 +245,20 @@ def test_timeout_mode(mode: str) -> None:
 
 
 def test_shipped_hyperparams_by_name(tmp_path: Path) -> None:
-    assert "replication" in training.shipped_hyperparams()
-    settings = training._resolve_settings(_parse(["--hyperparams", "replication"]))
+    assert "replication" in hyperparams.shipped_hyperparams()
+    settings = trainer._resolve_settings(_parse(["--hyperparams", "replication"]))
     assert settings["timeout"] == "terminal" and settings["eval_episodes"] == 100
     assert settings["ppo_kwargs"] == {"batch_size": 256}
     assert settings["steps"] == 2**21 and settings["n_envs"] == 8
     assert settings["normalize_reward"] is True
     assert settings["scenario"].dt == pytest.approx(0.1)
     assert settings["scenario"].observation.heading_encoding == "sincos"
-    settings = training._resolve_settings(_parse(["--hyperparams", "replication", "--timeout",
+    settings = trainer._resolve_settings(_parse(["--hyperparams", "replication", "--timeout",
                                                   "bootstrap", "--heading-encoding", "paper"]))
     assert settings["timeout"] == "bootstrap"
     assert settings["scenario"].observation.heading_encoding == "paper"
     # the paper's protocol is the default
-    settings = training._resolve_settings(_parse([]))
+    settings = trainer._resolve_settings(_parse([]))
     assert settings["ppo_kwargs"] == {} and settings["timeout"] == "bootstrap"
     assert settings["steps"] == 2**20 and settings["n_envs"] == 1
     assert settings["eval_freq"] == 2**15 and settings["eval_episodes"] == 10
@@ -265,20 +266,20 @@ def test_shipped_hyperparams_by_name(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("timeout: never\n")
     with pytest.raises(UserError, match="timeout"):
-        training._resolve_settings(_parse(["--hyperparams", str(bad)]))
+        trainer._resolve_settings(_parse(["--hyperparams", str(bad)]))
 
 
 def test_normalize_reward_option(tmp_path: Path) -> None:
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from acas_marl.scenario import paper
+    from acas_marl.sim.scenario import paper
 
     ok = _write(tmp_path, "normalize: {norm_reward: true}\n")
-    settings = training._resolve_settings(_parse(["--hyperparams", str(ok)]))
+    settings = trainer._resolve_settings(_parse(["--hyperparams", str(ok)]))
     assert settings["normalize_reward"] is True
-    venv = training.make_train_env(paper(), 1, "dummy", "terminal", True, 0.999)
+    venv = envs.make_train_env(paper(), 1, "dummy", "terminal", True, 0.999)
     assert isinstance(venv, VecNormalize) and not venv.norm_obs and venv.gamma == 0.999
     for text in ("normalize: {norm_obs: true}\n", "normalize: 1\n", "normalize: {scale: 2}\n"):
         bad = _write(tmp_path, text)
         with pytest.raises(UserError, match="normalize"):
-            training._resolve_settings(_parse(["--hyperparams", str(bad)]))
+            trainer._resolve_settings(_parse(["--hyperparams", str(bad)]))

@@ -13,15 +13,15 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 
 import acas_marl
+from acas_marl.envs.vec_env import BatchedVecEnv
+from acas_marl.envs.wrappers import ScriptedAgents
 from acas_marl.errors import UserError
-from acas_marl.policies import StraightFlight
-from acas_marl.vec_env import BatchedVecEnv
-from acas_marl.wrappers import ScriptedAgents
+from acas_marl.sim.policies import StraightFlight
 
 torch.set_num_threads(1)
 
 try:
-    from acas_marl.gym_env import AcasGymEnv as _GymEnv
+    from acas_marl.envs.single_agent import AcasGymEnv as _GymEnv
 except ImportError:  # the single-agent env may not exist yet: reduce ScriptedAgents by hand
 
     class _GymEnv(gymnasium.Env):  # type: ignore[no-redef]

@@ -17,14 +17,14 @@ from acas_marl.errors import UserError
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "train": ("acas_marl.training", "train a PPO policy (the paper's protocol by default)"),
+    "train": ("acas_marl.cli.train", "train a PPO policy (the paper's protocol by default)"),
     "evaluate": (
-        "acas_marl.evaluation",
+        "acas_marl.cli.evaluate",
         "Monte-Carlo evaluation of a policy against the baseline on the same encounters",
     ),
-    "plot": ("acas_marl.plots", "the paper's figures from a run or evaluation directory"),
-    "render": ("acas_marl.render_gif", "write a GIF of one encounter"),
-    "scenario": ("acas_marl.scenario_cli", "list, show and validate scenario files"),
+    "plot": ("acas_marl.cli.plot", "the paper's figures from a run or evaluation directory"),
+    "render": ("acas_marl.cli.render", "write a GIF of one encounter"),
+    "scenario": ("acas_marl.cli.scenario", "list, show and validate scenario files"),
 }
 
 

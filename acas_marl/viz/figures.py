@@ -19,7 +19,6 @@ Matplotlib runs on its Agg backend: no display needed.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 from pathlib import Path
@@ -28,18 +27,12 @@ from typing import Any
 import numpy as np
 
 from acas_marl.errors import UserError
+from acas_marl.run_record import SCENARIO, RunDirectory, scenario_for
 
 _OUTCOME_COLOURS = {"goal": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
 _STATUS_NAMES = {1: "goal", 2: "collision", 3: "timeout"}
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dir", help="evaluation directory (acas-marl evaluate --out) or "
-                                    "training run directory")
-    parser.add_argument("--out", default=None, help="where to write the PNGs (default: DIR)")
-    parser.add_argument("--scenario", default=None,
-                        help="scenario for the reward-component figure (default: the run's)")
-    parser.add_argument("--dpi", type=int, default=120, help="resolution (default 120)")
 
 
 def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.5)) -> Any:
@@ -248,7 +241,7 @@ def plot_training(evals: Path, path: Path, dpi: int) -> Path:
 
 def plot_reward_components(scenario: Any, path: Path, dpi: int) -> Path:
     """Figs. 4-5: R_phi_goal, R_d_cpa, R_d_dev and R_d_goal (eqs. 27-30 as intended)."""
-    from acas_marl.core import r_d_cpa, r_d_dev, r_d_goal, r_phi_goal
+    from acas_marl.sim.core import r_d_cpa, r_d_dev, r_d_goal, r_phi_goal
 
     r = scenario.reward
     ac = next((a for a in scenario.aircraft if a.goal is not None), scenario.aircraft[0])
@@ -293,29 +286,23 @@ def plot_reward_components(scenario: Any, path: Path, dpi: int) -> Path:
 
 
 def _scenario_for(directory: Path, arg: str | None) -> Any:
-    from acas_marl.scenario import resolve_scenario
-
-    candidates: list[str] = []
+    """The scenario of an evaluation or run directory: ``--scenario`` when given, else the one
+    its ``summary.json`` names, else the run's own (:class:`acas_marl.run_record.RunDirectory`),
+    else the paper's."""
     if arg is not None:
-        candidates.append(arg)
-    else:
-        summary = directory / "summary.json"
-        if summary.is_file():
-            s = json.loads(summary.read_text())
-            if s.get("scenario_arg"):
-                candidates.append(str(s["scenario_arg"]))
-        if (directory / "scenario.yaml").is_file():
-            candidates.append(str(directory / "scenario.yaml"))
-        candidates.append("paper")
-    last: Exception | None = None
-    for c in candidates:
+        return scenario_for(arg)[0]
+    summary = directory / "summary.json"
+    if summary.is_file():
         try:
-            return resolve_scenario(c)
-        except (UserError, OSError, ValueError, KeyError, TypeError) as exc:
-            if arg is not None:
-                raise UserError(f"--scenario {arg}: {exc}") from None
-            last = exc
-    raise UserError(f"no scenario for the plots ({last})")  # pragma: no cover
+            named = json.loads(summary.read_text()).get("scenario_arg")
+        except (OSError, ValueError, AttributeError) as exc:
+            raise UserError(f"{summary}: not a readable evaluation summary ({exc})") from None
+        if isinstance(named, str):
+            return scenario_for(named)[0]
+    record = RunDirectory(directory)
+    if record.is_run or record.file(SCENARIO).is_file():
+        return record.scenario()
+    return scenario_for(None)[0]
 
 
 def make_plots(directory: Path, out: Path, scenario_arg: str | None = None,
@@ -343,7 +330,7 @@ def make_plots(directory: Path, out: Path, scenario_arg: str | None = None,
         episodes = read_episodes(episodes_csv)
         if not episodes:
             raise UserError(f"{episodes_csv} has no episodes")
-        from acas_marl.evaluation import d_safe, primary_aircraft
+        from acas_marl.evaluation.engine import d_safe, primary_aircraft
 
         i0 = primary_aircraft(scenario)
         ds = d_safe(scenario, i0)
@@ -358,16 +345,3 @@ def make_plots(directory: Path, out: Path, scenario_arg: str | None = None,
         written.append(plot_training(evals, out / "training.png", dpi))
     written.append(plot_reward_components(scenario, out / "reward_components.png", dpi))
     return written
-
-
-def run(args: argparse.Namespace) -> int:
-    directory = Path(args.dir)
-    if not directory.is_dir():
-        raise UserError(f"{args.dir} is not a directory")
-    if args.dpi < 10:
-        raise UserError(f"--dpi must be at least 10, got {args.dpi}")
-    out = Path(args.out) if args.out is not None else directory
-    written = make_plots(directory, out, args.scenario, args.dpi)
-    for p in written:
-        print(f"wrote {p}")
-    return 0

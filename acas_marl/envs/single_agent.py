@@ -8,10 +8,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from acas_marl.env import AcasParallelEnv, EpisodeFinishedError
-from acas_marl.policies import single_learner_policies
-from acas_marl.scenario import Scenario
-from acas_marl.wrappers import ScriptedAgents
+from acas_marl.envs.parallel import AcasParallelEnv, EpisodeFinishedError
+from acas_marl.envs.wrappers import ScriptedAgents
+from acas_marl.sim.policies import single_learner_policies
+from acas_marl.sim.scenario import Scenario
 
 #: The id registered on ``import acas_marl``.
 ENV_ID = "acas_marl/Acas2D-v0"
@@ -29,9 +29,9 @@ class AcasGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     The paper's training problem: one aircraft (the *ownship*) learns to reach its waypoint
     without a near mid-air collision while every other aircraft is flown by its scenario policy
     (the paper's traffic flies straight). This is
-    ``acas_marl.wrappers.ScriptedAgents(acas_marl.parallel_env(...))`` seen from the learning
+    ``acas_marl.envs.wrappers.ScriptedAgents(acas_marl.parallel_env(...))`` seen from the learning
     aircraft: the physics, rewards, observations and infos are those of
-    :class:`acas_marl.env.AcasParallelEnv`, whose docstring documents them in full.
+    :class:`acas_marl.envs.parallel.AcasParallelEnv`, whose docstring documents them in full.
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: the commanded lateral acceleration as a fraction of the
@@ -65,7 +65,7 @@ class AcasGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ``v_closing``, the reward components, ``cost``, ``intruder``, ``outcome``).
 
     ## Arguments
-    ``scenario``: a :class:`acas_marl.scenario.Scenario`, a shipped name or a YAML path.
+    ``scenario``: a :class:`acas_marl.sim.scenario.Scenario`, a shipped name or a YAML path.
     ``render_mode``: None, ``"rgb_array"`` or ``"human"``. ``agent``: the learning aircraft;
     required when the scenario has more than one learning aircraft (the others then fly
     straight, like the paper's baseline). ``**overrides``: scenario fields to replace

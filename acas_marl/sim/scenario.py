@@ -12,7 +12,6 @@ geometry of NOTES.md; ``scenarios/paper.yaml`` describes the same scenario as a 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -66,7 +65,7 @@ class RelativeStart:
     90 deg: crossing from the reference's right to its left, 0 deg: same heading) and starts where
     the straight-line motion of both brings it to its closest point of approach with the
     reference after ``t_cpa`` seconds, at the signed miss distance ``d_cpa`` (m; the sign of
-    eq. 14 as computed by :func:`acas_marl.physics.relative_geometry` from the reference's side:
+    eq. 14 as computed by :func:`acas_marl.sim.physics.relative_geometry` from the reference's side:
     positive when this aircraft passes on the left of the reference's relative track).
 
     A draw that puts the aircraft outside the airspace, or within the sum of the collision
@@ -338,21 +337,3 @@ def paper() -> Scenario:
 
 
 BUILTIN: dict[str, Any] = {"paper": paper}
-
-
-def resolve_scenario(scenario: Scenario | str | os.PathLike[str] | None) -> Scenario:
-    """A :class:`Scenario` from an object, a built-in or shipped name, or a YAML path.
-
-    A scenario built in Python gets the same checks as a file (``ScenarioError`` otherwise).
-    """
-    if scenario is None:
-        return paper()
-    if isinstance(scenario, Scenario):
-        from acas_marl.scenario_io import validate_scenario
-
-        return validate_scenario(scenario)
-    if isinstance(scenario, (str, os.PathLike)):
-        from acas_marl.scenario_io import load_scenario
-
-        return load_scenario(scenario)
-    raise TypeError(f"scenario must be a Scenario, a name or a path, got {type(scenario).__name__}")

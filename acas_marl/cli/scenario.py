@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from acas_marl.scenario_io import dump_scenario, list_scenarios, load_scenario
+from acas_marl.sim.scenario_io import dump_scenario, list_scenarios, load_scenario
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

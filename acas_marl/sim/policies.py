@@ -2,7 +2,7 @@
 
 One interface serves the single-encounter env (batch of 1) and the batched engine (batch of
 thousands): :meth:`Policy.act` takes the aircraft's observations, shape (B, obs_dim), and its raw
-outputs (``acas_marl.core.OUTPUT_FIELDS`` -> arrays of shape (B,), SI units, angles in degrees),
+outputs (``acas_marl.sim.core.OUTPUT_FIELDS`` -> arrays of shape (B,), SI units, angles in degrees),
 and returns actions of shape (B,) in [-1, 1] (the fraction of the lateral-acceleration limit).
 
 Write a new one by subclassing :class:`Policy`; a scenario names it as ``module:Class``.
@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from acas_marl.scenario import AircraftSpec, Scenario
+from acas_marl.sim.scenario import AircraftSpec, Scenario
 
 
 class Policy:
@@ -88,7 +88,7 @@ def policy_class(name: str) -> type[Policy]:
         if cls is None:
             raise ValueError(f"policy {name!r}: module {module_name!r} has no {cls_name!r}")
         if not (isinstance(cls, type) and issubclass(cls, Policy)):
-            raise ValueError(f"policy {name!r} is not a subclass of acas_marl.policies.Policy")
+            raise ValueError(f"policy {name!r} is not a subclass of acas_marl.sim.policies.Policy")
         return cls
     raise ValueError(
         f"unknown policy {name!r}: use one of {sorted(POLICIES)} or an import path 'module:Class'"

@@ -9,14 +9,14 @@ import numpy as np
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from acas_marl.policies import Policy, scenario_policies
+from acas_marl.sim.policies import Policy, scenario_policies
 
 
 class ScriptedAgents(BaseParallelWrapper):
     """Fly some agents with scripted policies and expose only the remaining (learning) ones.
 
     Args:
-        env: an :class:`acas_marl.env.AcasParallelEnv` (possibly wrapped).
+        env: an :class:`acas_marl.envs.parallel.AcasParallelEnv` (possibly wrapped).
         policies: ``{agent: Policy}``; default: every aircraft whose scenario control is not
             ``learn``, with the policy the scenario names.
 

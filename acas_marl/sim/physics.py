@@ -1,7 +1,7 @@
 """Physics of the ACAS 2D airspace: kinematics and relative geometry, and nothing else.
 
 Small scalar functions in SI units (angles in radians unless a name says ``_deg``), compiled
-with numba so that :mod:`acas_marl.core` can call them from its batched loops; with
+with numba so that :mod:`acas_marl.sim.core` can call them from its batched loops; with
 ``NUMBA_DISABLE_JIT=1`` they are plain Python and give the same numbers. Equation numbers are
 those of the paper (``shared/paper/paper.md``); readings of the paper follow NOTES.md.
 

@@ -11,7 +11,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from acas_marl.core import (
+from acas_marl.sim.core import (
     ACTIVE,
     O_INTRUDER,
     O_REWARD,
@@ -21,7 +21,8 @@ from acas_marl.core import (
     observation_bounds,
     observation_names,
 )
-from acas_marl.scenario import Scenario, resolve_scenario
+from acas_marl.sim.scenario import Scenario
+from acas_marl.sim.scenario_io import resolve_scenario
 
 #: Info keys of every aircraft, in order; an aircraft without a goal lacks ``GOAL_KEYS``.
 INFO_KEYS: tuple[str, ...] = tuple(k for k in OUTPUT_FIELDS if k not in ("intruder", "reward"))
@@ -51,8 +52,8 @@ class AcasParallelEnv(ParallelEnv):
     degrees counter-clockwise from East.
 
     Every aircraft of the scenario is an agent. Scripted aircraft (the paper's straight-flying
-    traffic) are agents too; :class:`acas_marl.wrappers.ScriptedAgents` flies them and leaves the
-    learning ones. All physics, rewards and observations come from :class:`acas_marl.core.Core`,
+    traffic) are agents too; :class:`acas_marl.envs.wrappers.ScriptedAgents` flies them and leaves the
+    learning ones. All physics, rewards and observations come from :class:`acas_marl.sim.core.Core`,
     the same compiled code the batched engines use.
 
     ## Action Space
@@ -128,7 +129,7 @@ class AcasParallelEnv(ParallelEnv):
     the encounter ended).
 
     ## Arguments
-    ``scenario``: a :class:`acas_marl.scenario.Scenario`, a shipped name or a YAML path
+    ``scenario``: a :class:`acas_marl.sim.scenario.Scenario`, a shipped name or a YAML path
     (default ``"paper"``). ``render_mode``: None, ``"rgb_array"`` or ``"human"``.
     ``**overrides``: scenario fields to replace (``dt``, ``t_episode``, ...), and
     ``max_cycles`` (steps per episode, PettingZoo's convention).
@@ -297,7 +298,7 @@ class AcasParallelEnv(ParallelEnv):
             )
             return None
         if self._renderer is None:
-            from acas_marl.rendering import Renderer
+            from acas_marl.envs.rendering import Renderer
 
             self._renderer = Renderer(self.scenario, self.render_mode)
         return self._renderer.draw(self.core, self._trails, self.possible_agents)

@@ -19,7 +19,7 @@ SuperSuit path alone is wrong in four ways, each handled here and tested in
    allow, so a black-death wrapper is needed. SuperSuit's ``black_death_v3`` decides the end of
    the episode with ``(terminations & truncations).all()``: an AND where an OR is meant, so the
    episode never ends on the step the last aircraft finishes; it then steps the finished env
-   once more (``AcasParallelEnv`` raises :class:`acas_marl.env.EpisodeFinishedError`; an env
+   once more (``AcasParallelEnv`` raises :class:`acas_marl.envs.parallel.EpisodeFinishedError`; an env
    that accepts an empty step gets its done flags one step late). PettingZoo 1.28's
    ``BlackDeathParallelV4`` ends the episode on the right step, with each aircraft's own
    termination/truncation, but only when the *whole* episode ends: an aircraft that finished
@@ -59,15 +59,16 @@ try:
     from pettingzoo.utils.wrappers import BlackDeathParallelV4
 except ImportError as exc:  # pragma: no cover - older PettingZoo
     raise ImportError(
-        "acas_marl.marl needs PettingZoo's BlackDeathParallelV4 (pettingzoo 1.28 has it; "
+        "acas_marl.envs.shared_policy needs PettingZoo's BlackDeathParallelV4 (pettingzoo 1.28 has it; "
         "`pip install 'pettingzoo>=1.28'`)"
     ) from exc
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from acas_marl.errors import UserError
-from acas_marl.policies import Policy
-from acas_marl.scenario import Scenario, resolve_scenario
+from acas_marl.sim.policies import Policy
+from acas_marl.sim.scenario import Scenario
+from acas_marl.sim.scenario_io import resolve_scenario
 
 #: Info key set on the step an agent leaves the parallel env: ``"terminated"`` or
 #: ``"truncated"``.
@@ -271,14 +272,14 @@ def make_marl_vec_env(
 ) -> SharedPolicyVecEnv:
     """The training ``VecEnv`` of a scenario's learning aircraft, for one shared policy.
 
-    Scripted aircraft are flown by :class:`acas_marl.wrappers.ScriptedAgents` (their scenario
+    Scripted aircraft are flown by :class:`acas_marl.envs.wrappers.ScriptedAgents` (their scenario
     policies, or ``policies``); every learning aircraft of each of ``n_copies`` copies is a slot.
 
     Raises:
         UserError: the scenario has no learning aircraft, or ``n_copies < 1``.
     """
     import acas_marl
-    from acas_marl.wrappers import ScriptedAgents
+    from acas_marl.envs.wrappers import ScriptedAgents
 
     sc = resolve_scenario(scenario)
     if not sc.learning_agents:
@@ -301,7 +302,7 @@ class JointEvalEnv:
 
     def __init__(self, scenario: Scenario | str | None) -> None:
         import acas_marl
-        from acas_marl.wrappers import ScriptedAgents
+        from acas_marl.envs.wrappers import ScriptedAgents
 
         self.scenario = resolve_scenario(scenario)
         self.env = ScriptedAgents(acas_marl.parallel_env(self.scenario))

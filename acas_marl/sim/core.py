@@ -2,7 +2,7 @@
 
 Every consumer steps encounters through :class:`Core`: the PettingZoo env with one encounter,
 the batched Monte-Carlo engine and vector envs with thousands. Kinematics and geometry come from
-:mod:`acas_marl.physics`; outcomes (collision, then goal, then timeout), the reward (eqs. 23-30
+:mod:`acas_marl.sim.physics`; outcomes (collision, then goal, then timeout), the reward (eqs. 23-30
 as intended, NOTES.md), the safety cost, the observation (eq. 21) and per-episode accumulators
 are computed here, once, inside the compiled loop.
 
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from acas_marl.physics import (
+from acas_marl.sim.physics import (
     advance,
     goal_geometry,
     heading_error_deg,
@@ -27,7 +27,7 @@ from acas_marl.physics import (
     relative_geometry,
     turn_rate,
 )
-from acas_marl.scenario import Scenario
+from acas_marl.sim.scenario import Scenario
 
 # --- status codes (ST array) -------------------------------------------------------------------
 IDLE = -1  #: never reset

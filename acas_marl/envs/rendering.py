@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from acas_marl.core import ACTIVE, COLLISION, GOAL, S_PSI, S_X, S_Y, Core
-from acas_marl.scenario import Scenario
+from acas_marl.sim.core import ACTIVE, COLLISION, GOAL, S_PSI, S_X, S_Y, Core
+from acas_marl.sim.scenario import Scenario
 
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown")
 

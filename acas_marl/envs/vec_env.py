@@ -2,7 +2,7 @@
 
 ``DummyVecEnv([AcasGymEnv] * n)`` steps n one-encounter cores one after the other, each through
 the PettingZoo env, the scripted-agents wrapper and the Gymnasium reduction. :class:`BatchedVecEnv`
-puts the n encounters in one :class:`acas_marl.core.Core` and steps them with one kernel call;
+puts the n encounters in one :class:`acas_marl.sim.core.Core` and steps them with one kernel call;
 the scripted aircraft's policies act on the whole batch at once. Episodes, rewards, observations
 and seeds are those of the one-encounter path (tested against it).
 """
@@ -24,7 +24,9 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from acas_marl.core import (
+from acas_marl.envs.parallel import GOAL_KEYS, INFO_KEYS
+from acas_marl.errors import UserError
+from acas_marl.sim.core import (
     A_RETURN,
     ACTIVE,
     O_INTRUDER,
@@ -35,15 +37,14 @@ from acas_marl.core import (
     Core,
     observation_bounds,
 )
-from acas_marl.env import GOAL_KEYS, INFO_KEYS
-from acas_marl.errors import UserError
-from acas_marl.policies import Policy, single_learner_policies
-from acas_marl.scenario import Scenario, resolve_scenario
+from acas_marl.sim.policies import Policy, single_learner_policies
+from acas_marl.sim.scenario import Scenario
+from acas_marl.sim.scenario_io import resolve_scenario
 
 
 class BatchedVecEnv(VecEnv):
     """
-    | Import             | ``acas_marl.vec_env.BatchedVecEnv(scenario="paper", n_envs=8)``  |
+    | Import             | ``acas_marl.envs.vec_env.BatchedVecEnv(scenario="paper", n_envs=8)``  |
     |--------------------|-------------------------------------------------------------------|
     | Agent              | the scenario's one learning aircraft (``ownship`` in the paper)   |
     | Action shape       | (n_envs, 1), values in [-1, 1]                                    |
@@ -51,9 +52,9 @@ class BatchedVecEnv(VecEnv):
 
     ## Description
     A Stable-Baselines3 vector env of the single-agent problem of
-    :class:`acas_marl.gym_env.AcasGymEnv` (one learning aircraft, every other aircraft flown by
+    :class:`acas_marl.envs.single_agent.AcasGymEnv` (one learning aircraft, every other aircraft flown by
     its scenario policy; other learning aircraft fly straight, as in ``AcasGymEnv``) whose
-    ``n_envs`` encounters live in one :class:`acas_marl.core.Core`. Spaces, rewards,
+    ``n_envs`` encounters live in one :class:`acas_marl.sim.core.Core`. Spaces, rewards,
     observations, episode ends and encounter draws are those of ``AcasGymEnv``:
     ``BatchedVecEnv(sc, n, seed=s)`` gives the same observations, rewards and dones, step for
     step, as ``DummyVecEnv([lambda: AcasGymEnv(sc)] * n)`` seeded with ``seed(s)``.
@@ -83,7 +84,7 @@ class BatchedVecEnv(VecEnv):
     info at the start of env k's current episode.
 
     ## Arguments
-    ``scenario``: a :class:`acas_marl.scenario.Scenario`, a shipped name or a YAML path.
+    ``scenario``: a :class:`acas_marl.sim.scenario.Scenario`, a shipped name or a YAML path.
     ``n_envs``: encounters stepped together. ``seed``: as :meth:`seed`, used at the first
     :meth:`reset`. ``agent``: the learning aircraft (required when the scenario has several).
     ``policies``: ``{aircraft: Policy}`` to replace scripted policies; policies act on whole

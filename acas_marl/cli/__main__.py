@@ -1,0 +1,7 @@
+"""``python -m acas_marl.cli``: the same as the ``acas-marl`` command."""
+
+import sys
+
+from acas_marl.cli import main
+
+sys.exit(main())

@@ -1,0 +1,150 @@
+"""``acas-marl evaluate``: a policy and the baseline on the same Monte-Carlo encounters."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from acas_marl.errors import UserError
+from acas_marl.evaluation.controllers import Controller, load_policy
+from acas_marl.evaluation.engine import (
+    EpisodeResults,
+    baseline_controllers,
+    d_safe,
+    encounters,
+    policy_controllers,
+    primary_aircraft,
+    run_batched,
+)
+from acas_marl.evaluation.files import write_episodes_csv, write_trajectories
+from acas_marl.evaluation.report import format_report
+from acas_marl.evaluation.summary import compare, summarize
+from acas_marl.run_record import resolve_policy, scenario_for
+
+
+# --- the command ------------------------------------------------------------------------------
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", required=True,
+                        help="SB3 model .zip (or a training run directory), 'pretrained' (the "
+                             "policy shipped with acas_marl) or 'baseline' (straight flight)")
+    parser.add_argument("--episodes", type=int, default=1000,
+                        help="Monte-Carlo encounters per run (default 1000)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="evaluation seed: episode k resets with seed 10^9 (1 + SEED) + k "
+                             "(default 0)")
+    parser.add_argument("--out", default=None,
+                        help="output directory for summary.json, episodes.csv and "
+                             "trajectories.npz (default: print only)")
+    parser.add_argument("--scenario", default=None,
+                        help="scenario name or YAML path (default: the scenario.yaml beside the "
+                             "policy if there is one, else paper)")
+    parser.add_argument("--batch", type=int, default=4096,
+                        help="encounters simulated at once (default 4096)")
+    parser.add_argument("--trajectories", type=int, default=1000,
+                        help="record the per-step tracks of the first K episodes of each run "
+                             "for the plots (default 1000; 0: none)")
+    parser.add_argument("--trajectory-stride", type=int, default=5,
+                        help="record every n-th step of those tracks (default 5)")
+    parser.add_argument("--worst", type=int, default=10,
+                        help="worst encounters listed in summary.json (default 10)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+    from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
+
+    if args.episodes < 1:
+        raise UserError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.batch < 1:
+        raise UserError(f"--batch must be >= 1, got {args.batch}")
+    if args.trajectories < 0 or args.trajectory_stride < 1:
+        raise UserError("--trajectories must be >= 0 and --trajectory-stride >= 1")
+    policy = resolve_policy(args.policy)
+    kind, ppath = policy.kind, policy.path
+    sc, sc_name = scenario_for(args.scenario, policy)
+    if not any(ac.control == "learn" for ac in sc.aircraft):
+        raise UserError(f"scenario {sc_name!r} has no learning aircraft to evaluate")
+    try:
+        seeds = eval_seeds(args.seed, args.episodes)
+    except ValueError as exc:
+        raise UserError(f"--seed/--episodes: {exc}") from None
+    out_dir = Path(args.out) if args.out is not None else None
+    if out_dir is not None:
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--out {args.out}: cannot create the directory ({exc})") from None
+    runs: dict[str, dict[int, Controller]] = {}
+    if kind == "baseline":
+        policy_name = "baseline"
+    else:
+        assert ppath is not None
+        ctrl = load_policy(ppath, sc)
+        policy_name = "pretrained" if kind == "pretrained" else str(ppath)
+        runs["policy"] = policy_controllers(sc, ctrl)
+    runs["baseline"] = baseline_controllers(sc)
+    results: dict[str, EpisodeResults] = {}
+    from tqdm import tqdm
+
+    init = encounters(sc, seeds)
+
+    for name, ctrls in runs.items():
+        with tqdm(total=args.episodes, desc=name, unit="ep", disable=args.no_progress,
+                  dynamic_ncols=True, smoothing=0.1, file=sys.stderr) as bar:
+            results[name] = run_batched(
+                sc, seeds, ctrls, batch=args.batch, record=args.trajectories,
+                record_stride=args.trajectory_stride, progress=bar.update,
+                initial_states=init,
+            )
+    if "policy" not in results:  # --policy baseline: the policy is the baseline
+        results["policy"] = results["baseline"]
+    i0 = primary_aircraft(sc)
+    summary: dict[str, Any] = {
+        "scenario": sc.name,
+        "scenario_arg": sc_name,
+        "heading_encoding": sc.observation.heading_encoding,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "seeds": f"{EVAL_SEED_BASE} * (1 + seed) + k, k = 0 .. episodes - 1",
+        "policy_name": policy_name,
+        "replay": shlex.join(
+            ["acas-marl", "render", "--policy", args.policy]
+            + ([] if args.scenario is None else ["--scenario", args.scenario])
+        ) + " --seed SEED --out encounter.gif",
+        "policy_path": None if ppath is None else str(ppath),
+        "batch": args.batch,
+        "primary_aircraft": sc.aircraft[i0].name,
+        "d_safe": d_safe(sc, i0),
+        "policy": summarize(results["policy"], worst=args.worst),
+        "baseline": summarize(results["baseline"], worst=args.worst),
+    }
+    summary.update(compare(results["policy"], results["baseline"]))
+    if len(sc.learning_agents) > 1:  # every aircraft: acas_marl.evaluation.multi_agent
+        from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
+
+        summary["per_aircraft"] = per_aircraft_summary(results["policy"], results["baseline"])
+    summary["wall_s"] = sum(r.wall_s for k, r in results.items() if k in runs)
+    print(format_report(summary))
+    if "per_aircraft" in summary:
+        print(format_per_aircraft(summary["per_aircraft"]))
+    if out_dir is not None:
+        written = {k: results[k] for k in ("policy", "baseline")}
+        if kind == "baseline":
+            written = {"baseline": results["baseline"]}
+        with open(out_dir / "summary.json", "w") as f:
+            json.dump(summary, f, indent=2, allow_nan=False)
+            f.write("\n")
+        write_episodes_csv(out_dir / "episodes.csv", written)
+        if args.trajectories > 0:
+            write_trajectories(out_dir / "trajectories.npz", written)
+        print(f"\nwrote {out_dir / 'summary.json'}, episodes.csv"
+              + (", trajectories.npz" if args.trajectories > 0 else ""))
+    return 0
+

@@ -1,0 +1,67 @@
+"""``acas-marl render``: a GIF of one encounter, flown by a policy or the baseline.
+
+The encounter is the one ``AcasParallelEnv.reset(seed=SEED)`` draws, so the ``seed`` column of
+an evaluation's ``episodes.csv`` (and its list of worst encounters) replays exactly.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from acas_marl.errors import UserError
+from acas_marl.evaluation.controllers import load_policy
+from acas_marl.evaluation.engine import baseline_controllers, policy_controllers
+from acas_marl.run_record import resolve_policy, scenario_for
+from acas_marl.viz.gif import render_encounter, write_gif
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", default="baseline",
+                        help="SB3 model .zip (or run directory), 'pretrained' or 'baseline' "
+                             "(default)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="env reset seed of the encounter (the 'seed' column of "
+                             "episodes.csv; default 0)")
+    parser.add_argument("--scenario", default=None,
+                        help="scenario name or YAML path (default: the scenario.yaml beside the "
+                             "policy if there is one, else paper)")
+    parser.add_argument("--out", default="encounter.gif", help="GIF file (default encounter.gif)")
+    parser.add_argument("--frame-every", type=int, default=None,
+                        help="draw every n-th simulation step (default: 20 frames per "
+                             "simulated second, i.e. 5 at dt = 0.01 s and 1 at dt = 0.1 s)")
+    parser.add_argument("--fps", type=float, default=20.0,
+                        help="GIF frames per second (default 20: real time with the defaults)")
+    parser.add_argument("--width", type=int, default=640, help="frame width in pixels")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+
+    if args.frame_every is not None and args.frame_every < 1:
+        raise UserError(f"--frame-every must be >= 1, got {args.frame_every}")
+    if args.fps <= 0:
+        raise UserError(f"--fps must be positive, got {args.fps}")
+    if args.width < 64:
+        raise UserError(f"--width must be at least 64 pixels, got {args.width}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    policy = resolve_policy(args.policy)
+    sc, _ = scenario_for(args.scenario, policy)
+    if policy.path is None:
+        ctrls = baseline_controllers(sc)
+    else:
+        ctrls = policy_controllers(sc, load_policy(policy.path, sc))
+    out = Path(args.out)
+    if out.suffix.lower() != ".gif":
+        raise UserError(f"--out {args.out}: the file name must end in .gif")
+    if not out.parent.exists():
+        raise UserError(f"--out {args.out}: directory {str(out.parent)!r} does not exist")
+    frame_every = args.frame_every or max(1, round(0.05 / sc.dt))
+    frames, outcome = render_encounter(sc, ctrls, args.seed, frame_every, args.width)
+    write_gif(frames, out, args.fps)
+    summary = ", ".join(f"{a}: {o}" for a, o in outcome.items())
+    print(f"wrote {out} ({len(frames)} frames; {summary})")
+    return 0

@@ -1,0 +1,173 @@
+"""Controllers: what flies an aircraft in the batched engine.
+
+A controller maps a batch of one aircraft's observations (and its raw outputs) to actions in
+[-1, 1]. Scripted :class:`acas_marl.sim.policies.Policy` objects are controllers; so is
+:class:`SB3Controller`, which runs a Stable-Baselines3 model's actor on the whole batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from acas_marl.errors import UserError
+from acas_marl.sim.core import (
+    observation_size,
+)
+from acas_marl.sim.scenario import Scenario
+
+
+class Controller(Protocol):
+    """Anything that maps a batch of one aircraft's observations to actions (B,) in [-1, 1]."""
+
+    def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray: ...
+
+
+# --- SB3 policies on a batch --------------------------------------------------------------------
+class SB3Controller:
+    """Deterministic actions of a Stable-Baselines3 model, evaluated on a whole batch at once.
+
+    For actor-critic policies (PPO, A2C) the actor is run directly: features, the policy half of
+    the MLP extractor and the action head, in float32 under ``torch.no_grad`` (the mean of the
+    Gaussian, which is what ``model.predict(deterministic=True)`` returns), clipped to the
+    action space. Other policies go through ``policy._predict`` and the same post-processing as
+    ``predict``.
+
+    Args:
+        model: a loaded SB3 model with a ``Box`` action space of shape (1,).
+        name: how the policy is called in reports (a path, ``"pretrained"``).
+    """
+
+    def __init__(self, model: Any, name: str = "policy") -> None:
+        import torch
+
+        torch.set_num_threads(1)
+        self.model = model
+        self.name = name
+        self.policy = model.policy
+        self.policy.set_training_mode(False)
+        space = model.action_space
+        self.low = float(np.asarray(space.low).reshape(-1)[0])
+        self.high = float(np.asarray(space.high).reshape(-1)[0])
+        self._torch = torch
+        from stable_baselines3.common.policies import ActorCriticPolicy
+
+        self._actor_critic = isinstance(self.policy, ActorCriticPolicy) and hasattr(
+            self.policy, "action_net"
+        )
+        self._plan = self._fused_plan() if self._actor_critic else None
+
+    def _fused_plan(self) -> list[tuple[str, Any, Any]] | None:
+        """The actor as (op, weight^T, bias) steps, when it is Flatten -> [Linear, act]* ->
+        Linear: ``addmm`` and in-place activations run about twice as fast as the modules on a
+        4096 batch, with the same kernels and so the same numbers."""
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+        from torch import nn
+
+        p = self.policy
+        if not isinstance(p.pi_features_extractor, FlattenExtractor):
+            return None
+        if len(self.model.observation_space.shape) != 1:
+            return None
+        acts = {nn.Tanh: "tanh", nn.ReLU: "relu", nn.Identity: "identity"}
+        plan: list[tuple[str, Any, Any]] = []
+        for mod in [*p.mlp_extractor.policy_net, p.action_net]:
+            if isinstance(mod, nn.Linear) and mod.bias is not None:
+                plan.append(("linear", mod.weight.detach().t(), mod.bias.detach()))
+            elif type(mod) in acts:
+                plan.append((acts[type(mod)], None, None))
+            else:
+                return None
+        return plan
+
+    @property
+    def obs_dim(self) -> int:
+        return int(np.prod(self.model.observation_space.shape))
+
+    def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+        torch = self._torch
+        p = self.policy
+        with torch.no_grad():
+            x = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32))
+            if self._plan is not None:
+                h = x
+                for op, w, b in self._plan:
+                    if op == "linear":
+                        h = torch.addmm(b, h, w)
+                    elif op == "tanh":
+                        h = h.tanh_()
+                    elif op == "relu":
+                        h = h.relu_()
+                a = h.numpy().reshape(-1).astype(np.float64)
+            elif self._actor_critic:
+                features = p.extract_features(x, p.pi_features_extractor)
+                mean = p.action_net(p.mlp_extractor.forward_actor(features))
+                a = mean.numpy().reshape(-1).astype(np.float64)
+            else:
+                a = p._predict(x, deterministic=True).numpy().reshape(-1).astype(np.float64)
+                if getattr(p, "squash_output", False):
+                    return self.low + 0.5 * (a + 1.0) * (self.high - self.low)
+        return np.clip(a, self.low, self.high)
+
+    def predict_one(self, obs: np.ndarray) -> np.ndarray:
+        """One step of one encounter through ``model.predict`` (the one-encounter path)."""
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(action, dtype=np.float64)
+
+
+def load_policy(path: str | Path, scenario: Scenario | None = None) -> SB3Controller:
+    """Load an SB3 model zip (PPO, A2C, SAC, TD3) as a batched controller.
+
+    Raises:
+        UserError: the file does not exist, is not an SB3 model, or its observation space does
+            not fit ``scenario``'s observation (for example the other heading encoding).
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    p = Path(path)
+    if not p.exists() and p.suffix != ".zip" and p.with_suffix(".zip").exists():
+        p = p.with_suffix(".zip")
+    if not p.is_file():
+        raise UserError(f"policy file {str(path)!r} does not exist (give an SB3 .zip, "
+                        "'pretrained' or 'baseline')")
+    import warnings
+
+    from stable_baselines3 import A2C, PPO, SAC, TD3
+
+    model = None
+    errors: list[str] = []
+    for algo in (PPO, A2C, SAC, TD3):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                model = algo.load(str(p), device="cpu")
+            break
+        except Exception as exc:
+            msg = f"{type(exc).__name__}: {exc}"[:160]
+            if msg not in errors:
+                errors.append(msg)
+    if model is None:
+        raise UserError(
+            f"policy file {str(p)!r} is not a loadable Stable-Baselines3 model (tried PPO, A2C, "
+            "SAC, TD3: " + "; ".join(errors) + ")"
+        )
+    ctrl = SB3Controller(model, name=str(path))
+    shape = getattr(model.action_space, "shape", None)
+    if shape not in ((1,), ()):
+        raise UserError(f"policy {str(p)!r} has action space shape {shape}; expected (1,)")
+    if scenario is not None:
+        want = observation_size(scenario)
+        if ctrl.obs_dim != want:
+            raise UserError(
+                f"policy {str(p)!r} expects observations of size {ctrl.obs_dim}, but scenario "
+                f"{scenario.name!r} gives {want} (heading_encoding="
+                f"{scenario.observation.heading_encoding!r}, n_intruders="
+                f"{scenario.observation.n_intruders}); evaluate it on the scenario it was "
+                "trained on (--scenario)"
+            )
+    return ctrl
+

@@ -1,0 +1,365 @@
+"""Monte-Carlo evaluation: a policy and the baseline on the same encounters, thousands at a time.
+
+The engine (:func:`run_batched`) steps ``M`` encounters together through one
+:class:`acas_marl.sim.core.Core`: every step, each controlled aircraft's actions come from one call
+of its controller on the whole batch (an SB3 policy's network on a torch tensor, or a scripted
+:class:`acas_marl.sim.policies.Policy`); finished encounters are replaced by the next ones of the
+seed bank; per-episode results are copied out of the core's accumulators as arrays.
+
+Encounter ``k`` of a run with reset seeds ``seeds`` is the one ``AcasParallelEnv.reset(seed=
+seeds[k])`` draws, ``scenario.sample_encounter(gymnasium.utils.seeding.np_random(seeds[k])[0])``,
+so :func:`run_reference`, which plays the same seeds one episode at a time through
+``acas_marl.parallel_env`` and :class:`acas_marl.envs.wrappers.ScriptedAgents` with the policy
+called once per step, gives the same episodes (tests/test_evaluation.py checks it).
+
+``acas-marl evaluate`` (:func:`run`) evaluates a policy and the baseline (the learning aircraft
+fly straight along their initial heading, the paper's fly-to-goal agent) on the seeds
+``acas_marl.seeding.eval_seeds(seed, episodes)`` (common random numbers) and reports outcome
+counts, P(NMAC), the collision risk ratio, loss of separation with exact intervals
+(:mod:`acas_marl.evaluation.stats`), separation and mission metrics and the worst encounters.
+"""
+
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from acas_marl.evaluation.controllers import Controller, SB3Controller
+from acas_marl.sim.core import (
+    A_PATH,
+    A_T_END,
+    ACCUMULATOR_FIELDS,
+    ACTIVE,
+    COLLISION,
+    O_D_CPA,
+    O_D_SEP,
+    O_PSI,
+    O_T,
+    O_V_CLOSING,
+    O_X,
+    O_Y,
+    OUTCOME_NAMES,
+    TIMEOUT,
+    Core,
+)
+from acas_marl.sim.policies import Policy, StraightFlight, scenario_policies
+from acas_marl.sim.scenario import Scenario
+
+#: Per-step fields recorded for the trajectory plots (Figs. 2, 7 and 8a), in this order.
+TRAJECTORY_FIELDS: tuple[str, ...] = ("t", "x", "y", "psi", "d_sep", "d_cpa", "v_closing")
+_TRAJ_COLS = np.array([O_T, O_X, O_Y, O_PSI, O_D_SEP, O_D_CPA, O_V_CLOSING])
+
+
+
+# --- encounters -----------------------------------------------------------------------------------
+def encounters(scenario: Scenario, seeds: np.ndarray | Sequence[int]) -> np.ndarray:
+    """Initial states of the encounters reset with ``seeds``: shape (len(seeds), N, 3).
+
+    Row k equals what ``AcasParallelEnv.reset(seed=seeds[k])`` draws.
+    """
+    from gymnasium.utils import seeding
+
+    seeds = np.asarray(seeds, dtype=np.int64)
+    out = np.empty((seeds.shape[0], len(scenario.aircraft), 3))
+    for k, s in enumerate(seeds.tolist()):
+        out[k] = scenario.sample_encounter(seeding.np_random(int(s))[0])
+    return out
+
+
+# --- results ----------------------------------------------------------------------------------
+@dataclass
+class EpisodeResults:
+    """Per-episode results of one run, arrays indexed by episode.
+
+    Attributes:
+        scenario: the scenario the episodes ran in.
+        seeds: env reset seed of each episode, shape (n,).
+        outcome: final status of each aircraft (``core.GOAL``, ``COLLISION``, ``TIMEOUT``),
+            shape (n, N).
+        steps: steps until the encounter ended (every aircraft finished), shape (n,).
+        acc: the core's per-episode accumulators, shape (n, N, len(ACCUMULATOR_FIELDS)).
+        trajectories: recorded per-step fields of the first episodes, shape
+            (K, L, N, len(TRAJECTORY_FIELDS)) float32, NaN after an episode's end, or None.
+        traj_stride: steps between two recorded points (the last point of an episode is its
+            final state).
+        wall_s: wall time of the run (s).
+    """
+
+    scenario: Scenario
+    seeds: np.ndarray
+    outcome: np.ndarray
+    steps: np.ndarray
+    acc: np.ndarray
+    trajectories: np.ndarray | None = None
+    traj_stride: int = 1
+    wall_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.seeds.shape[0])
+
+    def metric(self, name: str, aircraft: int = 0) -> np.ndarray:
+        """Accumulator ``name`` (one of ``ACCUMULATOR_FIELDS``) of ``aircraft``, shape (n,)."""
+        return self.acc[:, aircraft, ACCUMULATOR_FIELDS.index(name)]
+
+    @property
+    def nmac(self) -> np.ndarray:
+        """Episodes in which some aircraft collided (an NMAC), shape (n,) bool."""
+        return np.any(self.outcome == COLLISION, axis=1)
+
+
+def _normalise_controllers(
+    scenario: Scenario, controllers: Mapping[int, Controller]
+) -> dict[int, Controller]:
+    """Every aircraft's controller: the given ones, the scenario's scripted policy otherwise."""
+    N = len(scenario.aircraft)
+    bad = [i for i in controllers if not 0 <= i < N]
+    if bad:
+        raise ValueError(f"controllers given for aircraft {bad}; the scenario has {N} aircraft")
+    scripted = scenario_policies(scenario)
+    out: dict[int, Controller] = {}
+    for i, ac in enumerate(scenario.aircraft):
+        if i in controllers:
+            out[i] = controllers[i]
+        elif ac.name in scripted:
+            out[i] = scripted[ac.name]
+        else:
+            raise ValueError(
+                f"aircraft {ac.name!r} is a learning aircraft and has no controller; pass one "
+                "(an SB3Controller or a Policy) for index " + str(i)
+            )
+    return out
+
+
+def baseline_controllers(scenario: Scenario) -> dict[int, Controller]:
+    """The paper's baseline: every learning aircraft flies straight along its initial heading."""
+    out: dict[int, Controller] = {}
+    for i, ac in enumerate(scenario.aircraft):
+        if ac.control == "learn":
+            pol = StraightFlight()
+            pol.bind(ac, scenario)
+            out[i] = pol
+    return out
+
+
+def policy_controllers(scenario: Scenario, controller: Controller) -> dict[int, Controller]:
+    """``controller`` for every learning aircraft (parameter sharing); scripted ones as given."""
+    return {i: controller for i, ac in enumerate(scenario.aircraft) if ac.control == "learn"}
+
+
+def run_batched(
+    scenario: Scenario,
+    seeds: np.ndarray | Sequence[int],
+    controllers: Mapping[int, Controller],
+    batch: int = 4096,
+    record: int = 0,
+    record_stride: int = 1,
+    progress: Callable[[int], None] | None = None,
+    initial_states: np.ndarray | None = None,
+) -> EpisodeResults:
+    """Play the episodes reset with ``seeds``, ``batch`` encounters at a time.
+
+    Args:
+        scenario: the scenario.
+        seeds: env reset seeds, one per episode.
+        controllers: ``{aircraft index: controller}``; aircraft not named fly their scenario
+            policy (a learning aircraft must be named).
+        batch: encounters stepped together (the core's size).
+        record: record the per-step ``TRAJECTORY_FIELDS`` of the first ``record`` episodes.
+        record_stride: record every ``record_stride``-th step (and each episode's last one).
+        progress: called with the number of episodes that just finished.
+        initial_states: ``encounters(scenario, seeds)`` if already drawn (a policy and the
+            baseline share them); drawn chunk by chunk otherwise.
+
+    Returns:
+        The per-episode results, in the order of ``seeds``.
+    """
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
+    if record_stride < 1:
+        raise ValueError(f"record_stride must be >= 1, got {record_stride}")
+    t0 = time.perf_counter()
+    seeds = np.asarray(seeds, dtype=np.int64)
+    n = int(seeds.shape[0])
+    ctrl = _normalise_controllers(scenario, controllers)
+    N = len(scenario.aircraft)
+    n_acc = A_T_END + 1 - A_PATH
+    outcome = np.zeros((n, N), dtype=np.int8)
+    steps_out = np.zeros(n, dtype=np.int64)
+    acc = np.zeros((n, N, n_acc))
+    K = min(record, n)
+    L = scenario.max_steps // record_stride + 2
+    traj = np.full((K, L, N, len(TRAJECTORY_FIELDS)), np.nan, dtype=np.float32) if K else None
+    if n == 0:
+        return EpisodeResults(scenario, seeds, outcome, steps_out, acc, traj, record_stride)
+    M = min(batch, n)
+    core = Core(scenario, M)
+    slot_ep = np.full(M, -1, dtype=np.int64)
+    # one policy_input view dict per aircraft (views stay valid: the core updates in place)
+    infos = [core.policy_input(i) for i in range(N)]
+    actions = np.zeros((M, N))
+    chunk = max(M, 1024)
+    bank_start = 0
+    if initial_states is not None:
+        bank = np.asarray(initial_states, dtype=np.float64)
+        if bank.shape != (n, N, 3):
+            raise ValueError(f"initial_states must have shape {(n, N, 3)}, got {bank.shape}")
+    else:
+        bank = encounters(scenario, seeds[:chunk])
+    next_ep = 0
+
+    def take(k: int) -> np.ndarray:
+        nonlocal bank, bank_start
+        if next_ep + k > bank_start + bank.shape[0]:
+            lo = next_ep
+            bank = encounters(scenario, seeds[lo : min(n, lo + max(k, chunk))])
+            bank_start = lo
+        return bank[next_ep - bank_start : next_ep - bank_start + k]
+
+    def record_rows(slots: np.ndarray, final: bool) -> None:
+        if traj is None or slots.size == 0:
+            return
+        eps = slot_ep[slots]
+        keep = (eps >= 0) & (eps < K)
+        if not keep.any():
+            return
+        slots = slots[keep]
+        eps = eps[keep]
+        st = core.steps[slots]
+        if final:
+            pos = (st + record_stride - 1) // record_stride
+        else:
+            on = st % record_stride == 0
+            slots, eps, pos = slots[on], eps[on], st[on] // record_stride
+        traj[eps, pos] = core.O[slots][:, :, _TRAJ_COLS]
+
+    idx = np.arange(M, dtype=np.int64)
+    core.reset(take(M), idx)
+    slot_ep[:] = np.arange(M)
+    next_ep = M
+    record_rows(idx, final=False)
+    n_live = M
+    while n_live > 0:
+        if n_live == M:
+            for i, c in ctrl.items():
+                actions[:, i] = c.act(core.obs[:, i], infos[i])
+        else:  # the tail: only the encounters still flying
+            live = np.flatnonzero(slot_ep >= 0)
+            for i, c in ctrl.items():
+                sub = {k: v[live] for k, v in infos[i].items()}
+                actions[live, i] = c.act(core.obs[live, i], sub)
+        core.step(actions)
+        active = core.status == ACTIVE
+        done_now = (slot_ep >= 0) & ~np.any(active, axis=1)
+        running = np.flatnonzero((slot_ep >= 0) & ~done_now)
+        if traj is not None:
+            record_rows(running, final=False)
+        fin = np.flatnonzero(done_now)
+        if fin.size == 0:
+            continue
+        record_rows(fin, final=True)
+        eps = slot_ep[fin]
+        outcome[eps] = core.status[fin]
+        steps_out[eps] = core.steps[fin]
+        acc[eps] = core.S[fin, :, A_PATH : A_T_END + 1]
+        if progress is not None:
+            progress(int(fin.size))
+        k = min(int(fin.size), n - next_ep)
+        if k > 0:
+            new = fin[:k]
+            core.reset(take(k), new)
+            slot_ep[new] = np.arange(next_ep, next_ep + k)
+            next_ep += k
+            record_rows(new, final=False)
+        slot_ep[fin[k:]] = -1
+        n_live = int(np.count_nonzero(slot_ep >= 0))
+    return EpisodeResults(
+        scenario, seeds, outcome, steps_out, acc, traj, record_stride,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+def run_reference(
+    scenario: Scenario,
+    seeds: np.ndarray | Sequence[int],
+    controllers: Mapping[int, Controller],
+    use_predict: bool = False,
+) -> EpisodeResults:
+    """The same episodes, one at a time, through ``acas_marl.parallel_env`` + ``ScriptedAgents``.
+
+    Scripted :class:`acas_marl.sim.policies.Policy` controllers are flown by
+    :class:`acas_marl.envs.wrappers.ScriptedAgents`; any other controller (an :class:`SB3Controller`)
+    is called once per step on the agent's observation from the env (a batch of one), or, with
+    ``use_predict``, through ``model.predict(obs, deterministic=True)`` as a user would (about
+    five times slower). Outcomes and episode lengths come from the env's infos and its step
+    count; the accumulators from the env's own one-encounter core. Slow: for tests and
+    benchmarks.
+    """
+    from acas_marl.envs.parallel import AcasParallelEnv
+    from acas_marl.envs.wrappers import ScriptedAgents
+
+    t0 = time.perf_counter()
+    seeds = np.asarray(seeds, dtype=np.int64)
+    n = int(seeds.shape[0])
+    ctrl = _normalise_controllers(scenario, controllers)
+    base = AcasParallelEnv(scenario)
+    names = base.possible_agents
+    scripted = {names[i]: c for i, c in ctrl.items() if isinstance(c, Policy)}
+    learned = {names[i]: c for i, c in ctrl.items() if not isinstance(c, Policy)}
+
+    def call(agent: str, obs: np.ndarray) -> np.ndarray:
+        c = learned[agent]
+        if use_predict and isinstance(c, SB3Controller):
+            return c.predict_one(obs)
+        _, info = base.policy_input(agent)
+        return np.asarray(c.act(obs[None], info), dtype=np.float64).reshape(1)
+
+    env = ScriptedAgents(base, policies=scripted)
+    N = len(names)
+    outcome = np.zeros((n, N), dtype=np.int8)
+    steps_out = np.zeros(n, dtype=np.int64)
+    acc = np.zeros((n, N, A_T_END + 1 - A_PATH))
+    codes = {v: k for k, v in OUTCOME_NAMES.items()}
+    for k, s in enumerate(seeds.tolist()):
+        obs, _ = env.reset(seed=int(s))
+        final: dict[str, int] = {}
+        n_steps = 0
+        while base.agents:
+            actions = {a: call(a, obs[a]) for a in env.agents}
+            obs, _, _, _, infos = env.step(actions)
+            n_steps += 1
+            for a, info in {**infos, **env.scripted_infos}.items():
+                if info["outcome"] is not None:
+                    final[a] = codes[info["outcome"]]
+        for i, a in enumerate(names):
+            outcome[k, i] = final.get(a, TIMEOUT)
+        steps_out[k] = n_steps
+        acc[k] = base.core.S[0, :, A_PATH : A_T_END + 1]
+    return EpisodeResults(
+        scenario, seeds, outcome, steps_out, acc, wall_s=time.perf_counter() - t0
+    )
+
+
+# --- summaries ----------------------------------------------------------------------------------
+def primary_aircraft(scenario: Scenario) -> int:
+    """The aircraft whose outcome is the episode's outcome: the first learning one with a goal."""
+    for i, ac in enumerate(scenario.aircraft):
+        if ac.control == "learn" and ac.goal is not None:
+            return i
+    for i, ac in enumerate(scenario.aircraft):
+        if ac.goal is not None:
+            return i
+    return 0
+
+
+def d_safe(scenario: Scenario, aircraft: int) -> float:
+    """D_safe of ``aircraft`` (m): the reward's safety buffer, d_safe_factor x R_collision."""
+    return scenario.reward.d_safe_factor * scenario.aircraft[aircraft].r_collision
+
+

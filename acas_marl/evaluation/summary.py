@@ -1,0 +1,116 @@
+"""The numbers of a run: outcome counts, P(NMAC), loss of separation with exact intervals, the
+distributions of separation and mission metrics, the worst encounters, and the comparison of a
+policy with the baseline on the same encounters (CRR, paired NMACs)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from acas_marl.evaluation.engine import EpisodeResults, d_safe, primary_aircraft
+from acas_marl.sim.core import (
+    COLLISION,
+    GOAL,
+    OUTCOME_NAMES,
+    TIMEOUT,
+)
+
+
+def _finite(x: float) -> float | None:
+    """JSON has no NaN or infinity: they are written as null."""
+    return float(x) if math.isfinite(x) else None
+
+
+def _describe(values: np.ndarray) -> dict[str, float | int | None]:
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"n": 0, "mean": None, "std": None, "min": None, "p05": None, "median": None,
+                "p95": None, "max": None}
+    q = np.quantile(v, [0.05, 0.5, 0.95])
+    return {
+        "n": int(v.size), "mean": float(v.mean()), "std": float(v.std()),
+        "min": float(v.min()), "p05": float(q[0]), "median": float(q[1]), "p95": float(q[2]),
+        "max": float(v.max()),
+    }
+
+
+def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict[str, Any]:
+    """The numbers of one run (one policy): outcomes, P(NMAC), loss of separation, metrics."""
+    from acas_marl.evaluation.stats import clopper_pearson
+
+    sc = res.scenario
+    i = primary_aircraft(sc)
+    n = res.n
+    out = res.outcome[:, i]
+    counts = {OUTCOME_NAMES[c]: int(np.count_nonzero(out == c)) for c in (GOAL, COLLISION, TIMEOUT)}
+    k_nmac = int(np.count_nonzero(res.nmac))
+    min_sep = res.metric("min_d_sep", i)
+    ds = d_safe(sc, i)
+    k_los = int(np.count_nonzero(min_sep < ds))
+    goal = out == GOAL
+    order = np.argsort(min_sep, kind="stable")[: min(worst, n)]
+    worst_rows = [
+        {
+            "episode": int(e), "seed": int(res.seeds[e]), "outcome": OUTCOME_NAMES[int(out[e])],
+            "min_d_sep": _finite(float(min_sep[e])),
+            "min_abs_d_cpa": _finite(float(res.metric("min_abs_d_cpa", i)[e])),
+            "steps": int(res.steps[e]),
+        }
+        for e in order
+    ]
+    lo, hi = clopper_pearson(k_nmac, n, alpha) if n else (0.0, 1.0)
+    llo, lhi = clopper_pearson(k_los, n, alpha) if n else (0.0, 1.0)
+    return {
+        "outcomes": counts,
+        "outcomes_pct": {k: (100.0 * v / n if n else None) for k, v in counts.items()},
+        "nmac": k_nmac,
+        "p_nmac": k_nmac / n if n else None,
+        "p_nmac_ci95": [lo, hi],
+        "los": k_los,
+        "los_rate": k_los / n if n else None,
+        "los_rate_ci95": [llo, lhi],
+        "min_d_sep": _describe(min_sep),
+        "min_abs_d_cpa": _describe(res.metric("min_abs_d_cpa", i)),
+        "time_threat": _describe(res.metric("time_threat", i)),
+        "goal_path_length": _describe(res.metric("path_length", i)[goal]),
+        "goal_time": _describe(res.metric("t_end", i)[goal]),
+        "return": _describe(res.metric("return", i)),
+        "steps": _describe(res.steps),
+        "worst": worst_rows,
+        "wall_s": res.wall_s,
+        "episodes_per_s": n / res.wall_s if res.wall_s > 0 else None,
+    }
+
+
+def compare(
+    policy: EpisodeResults, baseline: EpisodeResults, alpha: float = 0.05
+) -> dict[str, Any]:
+    """CRR = P(NMAC | policy) / P(NMAC | baseline) with its interval, and the paired counts."""
+    from acas_marl.evaluation.stats import mcnemar_exact, rate_ratio_interval
+
+    if not np.array_equal(policy.seeds, baseline.seeds):
+        raise ValueError("policy and baseline must be evaluated on the same seeds")
+    n = policy.n
+    k1 = int(np.count_nonzero(policy.nmac))
+    k2 = int(np.count_nonzero(baseline.nmac))
+    crr, lo, hi = rate_ratio_interval(k1, n, k2, n, alpha) if n else (math.nan, 0.0, math.inf)
+    mc = mcnemar_exact(policy.nmac, baseline.nmac)
+    return {
+        "crr": _finite(crr),
+        "crr_ci95": [_finite(lo), _finite(hi)],
+        "crr_method": (
+            "conditional binomial (exact Clopper-Pearson interval of k_policy given "
+            "k_policy + k_baseline, mapped to the rate ratio); the two runs are treated as "
+            "independent samples, which is conservative under the positive correlation of "
+            "common random numbers; null = undefined (0 baseline NMACs) or unbounded"
+        ),
+        "paired_nmac": {
+            "both": mc.both, "policy_only": mc.only_first, "baseline_only": mc.only_second,
+            "mcnemar_exact_p": mc.p_value,
+        },
+    }
+
+

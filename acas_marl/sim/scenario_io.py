@@ -1,0 +1,322 @@
+"""Scenario files: load, validate and save scenarios as YAML (the format: ``docs/scenarios.md``).
+
+    >>> from acas_marl.sim.scenario_io import load_scenario, dump_scenario
+    >>> sc = load_scenario("head_on")              # a shipped name: scenarios/head_on.yaml
+    >>> sc == load_scenario_text(dump_scenario(sc))  # a scenario saves back unchanged
+    True
+
+A shipped name is the stem of a ``*.yaml`` file in the package folder ``acas_marl/scenarios``
+(the top-level ``scenarios/`` folder of the source tree). Anything that looks like a path (it
+has a directory separator or ends in ``.yaml``/``.yml``) is read as a file. Files are read with
+a safe YAML loader only; nothing in a file is ever evaluated.
+
+Every problem is a :class:`acas_marl.errors.ScenarioError` whose message names the file (and
+line where known), the key path (``aircraft[1].start.psi.uniform``), what was found and what
+was expected. :func:`validate_scenario` applies the same checks to a scenario built in Python.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from dataclasses import fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, cast
+
+import yaml
+
+from acas_marl.errors import ScenarioError
+from acas_marl.sim.scenario import (
+    BUILTIN,
+    RelativeStart,
+    RewardParams,
+    Scenario,
+    StartChoice,
+    StartState,
+    Uniform,
+    Value,
+    paper,
+)
+from acas_marl.sim.scenario_parse import (
+    FORMAT_VERSION,
+    Context,
+    DuplicateKeyError,
+    LineLoader,
+    Parser,
+    suggest,
+)
+from acas_marl.sim.scenario_validate import validate, validate_scenario
+
+__all__ = [
+    "apply_env_kwargs",
+    "dump_scenario",
+    "list_scenarios",
+    "load_scenario",
+    "load_scenario_text",
+    "resolve_scenario",
+    "save_scenario",
+    "scenario_to_dict",
+    "shipped_path",
+    "validate_scenario",
+]
+
+#: ``env_kwargs`` keys (hyperparameter files, policy records): scenario fields to override.
+ENV_KWARGS = ("observation", "reward", "dt", "t_episode", "max_cycles")
+
+#: Package holding the shipped scenario files.
+SHIPPED_PACKAGE = "acas_marl.scenarios"
+
+
+# --- public API -------------------------------------------------------------------------------
+def _shipped_dir() -> Any:
+    return resources.files(SHIPPED_PACKAGE)
+
+
+def list_scenarios() -> list[str]:
+    """Names of the shipped scenarios (file stems in ``acas_marl/scenarios``), sorted."""
+    return sorted(
+        p.name[: -len(".yaml")] for p in _shipped_dir().iterdir() if p.name.endswith(".yaml")
+    )
+
+
+def shipped_path(name: str) -> Path | None:
+    """The file of shipped scenario ``name``, or ``None`` if there is none."""
+    p = _shipped_dir() / f"{name}.yaml"
+    return Path(str(p)) if p.is_file() else None
+
+
+def _looks_like_path(s: str) -> bool:
+    return os.sep in s or "/" in s or s.endswith((".yaml", ".yml"))
+
+
+def load_scenario_text(
+    text: str, source: str = "<string>", default_name: str = "scenario"
+) -> Scenario:
+    """Parse and validate a scenario from YAML text; ``source`` names it in messages."""
+    ctx = Context(source)
+    try:
+        data = yaml.load(text, Loader=LineLoader)  # a SafeLoader subclass: safe
+    except DuplicateKeyError as exc:
+        raise ScenarioError(
+            f"{source}, line {exc.line}: duplicate key {exc.key!r} (first on line {exc.first}); "
+            "expected each key once"
+        ) from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{source}, line {mark.line + 1}, column {mark.column + 1}" if mark else source
+        problem = getattr(exc, "problem", None) or str(exc)
+        context = getattr(exc, "context", None)
+        cmark = getattr(exc, "context_mark", None)
+        if context and cmark is not None and (mark is None or cmark.line != mark.line):
+            context = f"{context} (from line {cmark.line + 1})"
+        detail = f"{context}, {problem}" if context else problem
+        raise ScenarioError(f"{where}: invalid YAML: {detail}") from None
+    if data is None:
+        raise ScenarioError(f"{source}: the file is empty; expected a scenario mapping")
+    sc = Parser(ctx).scenario(data, default_name)
+    return validate(sc, ctx)
+
+
+def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
+    """A validated scenario by shipped name (``"paper"``, ``"head_on"``, ...) or YAML path.
+
+    Raises:
+        ScenarioError: unknown name, missing or unreadable file, or an invalid scenario.
+    """
+    if isinstance(name_or_path, os.PathLike) or _looks_like_path(str(name_or_path)):
+        path = Path(name_or_path)
+    else:
+        name = str(name_or_path)
+        shipped = shipped_path(name)
+        if shipped is not None:
+            path = shipped
+        elif name in BUILTIN:
+            return cast(Scenario, BUILTIN[name]())
+        elif Path(name).is_file():
+            path = Path(name)
+        else:
+            known = list_scenarios()
+            raise ScenarioError(
+                f"unknown scenario {name!r}{suggest(name, known)} (shipped: "
+                f"{', '.join(known)}; or give a path to a .yaml file)"
+            )
+    if not path.is_file():
+        what = "is a directory" if path.is_dir() else "not found"
+        raise ScenarioError(f"{path}: scenario file {what}; expected a YAML file")
+    stat = path.stat()
+    return _load_file(str(path), str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _load_file(source: str, resolved: str, mtime_ns: int, size: int) -> Scenario:
+    # Scenarios are immutable, so a file unchanged since the last load (same resolved path,
+    # modification time and size) gives the same scenario: envs made in a loop parse it once.
+    try:
+        text = Path(resolved).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{source}: cannot read the scenario file ({exc})") from None
+    return load_scenario_text(text, source=source, default_name=Path(source).stem)
+
+
+# --- dumping: typed scenario -> YAML ----------------------------------------------------------
+class _Flow(list):
+    pass
+
+
+class _FlowMap(dict):
+    pass
+
+
+class _Dumper(yaml.SafeDumper):
+    pass
+
+
+_Dumper.add_representer(
+    _Flow, lambda d, v: d.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True)
+)
+_Dumper.add_representer(
+    _FlowMap, lambda d, v: d.represent_mapping("tag:yaml.org,2002:map", v, flow_style=True)
+)
+
+
+def _dump_value(v: Value) -> Any:
+    if isinstance(v, Uniform):
+        return _FlowMap(uniform=_Flow([float(v.low), float(v.high)]))
+    return float(v)
+
+
+def _dump_start(s: StartState | RelativeStart | StartChoice) -> dict[str, Any]:
+    if isinstance(s, StartChoice):
+        out: dict[str, Any] = {"choice": [_dump_start(o) for o in s.options]}
+        if s.weights is not None:
+            out["weights"] = _Flow(float(x) for x in s.weights)
+        return out
+    if isinstance(s, RelativeStart):
+        return {
+            "relative_to": s.reference,
+            "t_cpa": _dump_value(s.t_cpa),
+            "d_cpa": _dump_value(s.d_cpa),
+            "approach_angle": _dump_value(s.approach_angle),
+        }
+    return {
+        "x": _dump_value(s.x),
+        "y": _dump_value(s.y),
+        "psi": _dump_value(s.psi),
+        "psi_relative_to_goal": bool(s.psi_relative_to_goal),
+    }
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    """Plain data of a scenario in the file format, every key written out."""
+    aircraft = []
+    for ac in sc.aircraft:
+        aircraft.append(
+            {
+                "name": ac.name,
+                "control": ac.control,
+                "speed": float(ac.speed),
+                "a_lat_max": float(ac.a_lat_max),
+                "r_collision": float(ac.r_collision),
+                "start": _dump_start(ac.start),
+                "goal": None
+                if ac.goal is None
+                else {
+                    "x": float(ac.goal.x),
+                    "y": float(ac.goal.y),
+                    "radius": float(ac.goal.radius),
+                },
+            }
+        )
+    r = sc.reward
+    return {
+        "version": FORMAT_VERSION,
+        "name": sc.name,
+        "description": sc.description,
+        "airspace": {"width": float(sc.airspace.width), "height": float(sc.airspace.height)},
+        "dt": float(sc.dt),
+        "t_episode": float(sc.t_episode),
+        "aircraft": aircraft,
+        "reward": {
+            f.name: (
+                getattr(r, f.name)
+                if f.name == "time_discount" or getattr(r, f.name) is None
+                else float(getattr(r, f.name))
+            )
+            for f in fields(RewardParams)
+        },
+        "observation": {
+            "normalise": bool(sc.observation.normalise),
+            "heading_encoding": sc.observation.heading_encoding,
+            "n_intruders": int(sc.observation.n_intruders),
+        },
+        "reward_mode": sc.reward_mode,
+    }
+
+
+def dump_scenario(sc: Scenario) -> str:
+    """The scenario as YAML text; ``load_scenario_text(dump_scenario(sc)) == sc``."""
+    body = yaml.dump(
+        scenario_to_dict(sc),
+        Dumper=_Dumper,
+        sort_keys=False,
+        allow_unicode=True,
+        default_flow_style=False,
+        width=100,
+    )
+    return f"# acas_marl scenario {sc.name!r} (format: docs/scenarios.md)\n{body}"
+
+
+def save_scenario(sc: Scenario, path: str | os.PathLike[str]) -> Path:
+    """Write the scenario to ``path`` as YAML (what a run directory keeps); return the path."""
+    p = Path(path)
+    try:
+        p.write_text(dump_scenario(sc), encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot write the scenario file ({exc})") from None
+    return p
+
+
+def resolve_scenario(scenario: Scenario | str | os.PathLike[str] | None) -> Scenario:
+    """A :class:`Scenario` from an object, a built-in or shipped name, or a YAML path.
+
+    A scenario built in Python gets the same checks as a file (``ScenarioError`` otherwise).
+    """
+    if scenario is None:
+        return paper()
+    if isinstance(scenario, Scenario):
+        return validate_scenario(scenario)
+    if isinstance(scenario, (str, os.PathLike)):
+        return load_scenario(scenario)
+    raise TypeError(f"scenario must be a Scenario, a name or a path, got {type(scenario).__name__}")
+
+
+def apply_env_kwargs(sc: Scenario, env_kwargs: Any, where: str = "env_kwargs") -> Scenario:
+    """``sc`` with the fields of a hyperparameter file's ``env_kwargs`` replaced."""
+    if env_kwargs is None:
+        return sc
+    if not isinstance(env_kwargs, dict):
+        raise ScenarioError(f"{where} must be a mapping, got {env_kwargs!r}")
+    unknown = sorted(set(env_kwargs) - set(ENV_KWARGS))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown}; valid: {list(ENV_KWARGS)}")
+    overrides: dict[str, Any] = {}
+    for key, value in env_kwargs.items():
+        if key in ("observation", "reward"):
+            current: Any = getattr(sc, key)
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{where}.{key} must be a mapping of "
+                                f"{type(current).__name__} fields")
+            fields = {f.name for f in dataclasses.fields(current)}
+            bad = sorted(set(value) - fields)
+            if bad:
+                raise ScenarioError(f"{where}.{key}: unknown field(s) {bad}; valid: {sorted(fields)}")
+            overrides[key] = dataclasses.replace(current, **value)
+        else:
+            overrides[key] = value
+    try:
+        return sc.with_overrides(**overrides)
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+

@@ -1,0 +1,154 @@
+"""The SB3 callback of a training run: periodic evaluation keeping the best model, checkpoints,
+the progress bar and the stop flag that SIGINT/SIGTERM set."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acas_marl.envs.single_agent import AcasGymEnv
+from acas_marl.run_record import save_model_atomic, write_json_atomic
+from acas_marl.seeding import callback_seeds
+
+
+# -- evaluation during training ---------------------------------------------------------------
+def run_episodes(
+    predict: Callable[[np.ndarray], np.ndarray], env: AcasGymEnv, seeds: Any
+) -> dict[str, Any]:
+    """Fly one episode per reset seed with ``predict(obs) -> action``; rewards and outcomes."""
+    returns: list[float] = []
+    lengths: list[int] = []
+    outcomes = {"goal": 0, "collision": 0, "timeout": 0}
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        total, n, done = 0.0, 0, False
+        info: dict[str, Any] = {}
+        while not done:
+            obs, r, term, trunc, info = env.step(predict(obs))
+            total += r
+            n += 1
+            done = term or trunc
+        returns.append(total)
+        lengths.append(n)
+        outcomes[str(info["outcome"])] += 1
+    return {"returns": np.asarray(returns), "lengths": np.asarray(lengths), **outcomes}
+
+
+def model_predictor(model: Any) -> Callable[[np.ndarray], np.ndarray]:
+    """Deterministic actions of an SB3 model, one observation at a time."""
+
+    def predict(obs: np.ndarray) -> np.ndarray:
+        action, _ = model.predict(obs, deterministic=True)
+        return np.asarray(action)
+
+    return predict
+
+
+
+EVAL_FIELDS = ("timesteps", "mean_reward", "std_reward", "mean_length", "goal", "collision",
+               "timeout", "best")
+
+
+# -- the callback -----------------------------------------------------------------------------
+def make_monitor(
+    run_dir: Path,
+    eval_env: AcasGymEnv,
+    seed: int,
+    eval_freq: int,
+    eval_episodes: int,
+    checkpoint_freq: int,
+    total_steps: int,
+    state: dict[str, Any],
+    progress: bool,
+) -> Any:
+    """The SB3 callback of a run: an evaluation of ``eval_episodes`` episodes every
+    ``eval_freq`` steps keeping the best model, checkpoints, the progress bar, and the stop flag
+    that SIGINT/SIGTERM set (SB3 is imported only here, when training)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Monitor(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__(verbose=0)
+            self.stop_requested = False
+            self.state = state
+            self.bar: Any = None
+
+        def _on_training_start(self) -> None:
+            t = self.num_timesteps
+            self.next_eval = (t // eval_freq + 1) * eval_freq
+            self.next_ckpt = (t // checkpoint_freq + 1) * checkpoint_freq
+            self.last_bar = t
+            if progress:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total_steps, initial=t, unit="step", dynamic_ncols=True,
+                                desc="train", smoothing=0.05)
+
+        def _on_step(self) -> bool:
+            t = self.num_timesteps
+            if self.bar is not None and t - self.last_bar >= 1024:
+                self.bar.update(t - self.last_bar)
+                self.last_bar = t
+            if t >= self.next_eval:
+                self.next_eval += eval_freq
+                self.evaluate()
+            if t >= self.next_ckpt:
+                self.next_ckpt += checkpoint_freq
+                self.checkpoint()
+            return not self.stop_requested
+
+        def evaluate(self) -> None:
+            st = self.state
+            seeds = callback_seeds(seed, eval_episodes, st["eval_episodes_done"])
+            res = run_episodes(model_predictor(self.model), eval_env, seeds)
+            st["eval_episodes_done"] += eval_episodes
+            mean = float(res["returns"].mean())
+            best = st["best_mean_reward"] is None or mean > st["best_mean_reward"]
+            if best:
+                st["best_mean_reward"] = mean
+                st["best_timesteps"] = self.num_timesteps
+                save_model_atomic(self.model, run_dir / "best_model.zip")
+            row = {
+                "timesteps": self.num_timesteps, "mean_reward": mean,
+                "std_reward": float(res["returns"].std()),
+                "mean_length": float(res["lengths"].mean()), "goal": res["goal"],
+                "collision": res["collision"], "timeout": res["timeout"], "best": int(best),
+            }
+            path = run_dir / "evaluations.csv"
+            new = not path.exists()
+            with open(path, "a", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=EVAL_FIELDS)
+                if new:
+                    w.writeheader()
+                w.writerow(row)
+            for key in ("mean_reward", "mean_length", "goal", "collision"):
+                self.logger.record(f"eval/{key}", row[key])
+            self.logger.dump(self.num_timesteps)
+            st["timesteps"] = self.num_timesteps
+            write_json_atomic(run_dir / "state.json", st)
+            if self.bar is not None:
+                self.bar.set_postfix(eval=f"{mean:.0f}", goal=f"{res['goal']}/{eval_episodes}",
+                                     refresh=False)
+
+        def checkpoint(self) -> Path:
+            ckpt_dir = run_dir / "checkpoints"
+            ckpt_dir.mkdir(exist_ok=True)
+            path = ckpt_dir / f"ckpt_{self.num_timesteps:09d}.zip"
+            save_model_atomic(self.model, path)
+            self.state["timesteps"] = self.num_timesteps
+            self.state["last_checkpoint"] = str(path.relative_to(run_dir))
+            write_json_atomic(run_dir / "state.json", self.state)
+            return path
+
+        def _on_training_end(self) -> None:
+            if self.bar is not None:
+                self.bar.update(self.num_timesteps - self.last_bar)
+                self.bar.close()
+
+    return _Monitor()
+
+

@@ -1,0 +1,314 @@
+"""``acas-marl train``: PPO on the single-agent env, the paper's protocol by default.
+
+The paper (and NOTES.md): Stable-Baselines3 PPO with its default hyperparameters, 2^20 steps,
+an evaluation of 10 episodes every 2^15 steps keeping the best policy. This command runs exactly
+that unless told otherwise, and writes a run directory::
+
+    RUN/config.json          scenario, hyperparameters, seed, command line, package versions
+    RUN/scenario.yaml        the exact scenario (scenario.txt: its repr, without a YAML writer)
+    RUN/evaluations.csv      timesteps, mean/std reward, mean length, goal/collision/timeout
+    RUN/best_model.zip       the policy with the best mean evaluation reward so far
+    RUN/checkpoints/         ckpt_<timesteps>.zip every --checkpoint-freq steps and at the end
+    RUN/final_model.zip      the policy after the last step
+    RUN/state.json           progress (timesteps, best reward, evaluations) for --resume
+    RUN/train_summary.json   wall time, steps/s, outcome of the run
+    RUN/tb/                  TensorBoard log
+
+Models are written atomically (temporary file, then ``os.replace``), so Ctrl-C or SIGTERM
+never leaves a half-written ``best_model.zip``: the first signal stops training at the next
+step and saves a final checkpoint; a second one aborts at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime as _dt
+import os
+import platform
+import re
+import shlex
+import signal
+import sys
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from acas_marl.envs.single_agent import ENV_ID, AcasGymEnv
+from acas_marl.errors import UserError
+from acas_marl.run_record import (
+    RunDirectory,
+    package_versions,
+    save_model_atomic,
+    write_json_atomic,
+)
+from acas_marl.seeding import TRAIN_SEED_LIMIT
+from acas_marl.sim.scenario import Scenario
+from acas_marl.sim.scenario_io import apply_env_kwargs, resolve_scenario
+from acas_marl.training.envs import make_train_env
+from acas_marl.training.hyperparams import (
+    DEFAULT_CHECKPOINT_FREQ,
+    PAPER_EVAL_EPISODES,
+    PAPER_EVAL_FREQ,
+    PAPER_STEPS,
+    TIMEOUT_MODES,
+    load_hyperparams,
+    normalize_option,
+    ppo_kwargs,
+)
+from acas_marl.training.monitor import make_monitor
+
+
+# -- the command ------------------------------------------------------------------------------
+def _positive(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise UserError(f"{name} must be a positive integer, got {value}")
+
+
+def _positive_int(value: Any, name: str) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise UserError(f"{name} must be a positive integer, got {value!r}")
+    return value
+
+
+def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """All settings of a new run, from the options and the hyperparameter file."""
+    for name in ("steps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
+        _positive("--" + name.replace("_", "-"), getattr(args, name))
+    hp = load_hyperparams(args.hyperparams)
+    where = f"--hyperparams {args.hyperparams}"
+    steps = args.steps if args.steps is not None else hp.get("n_timesteps", PAPER_STEPS)
+    if isinstance(steps, float) and steps.is_integer():
+        steps = int(steps)
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        raise UserError(f"{where}: n_timesteps must be a positive integer, got {steps!r}")
+    n_envs = args.n_envs if args.n_envs is not None else hp.get("n_envs", 1)
+    if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
+        raise UserError(f"{where}: n_envs must be a positive integer, got {n_envs!r}")
+    seed = 0 if args.seed is None else args.seed
+    if seed < 0 or seed + n_envs > TRAIN_SEED_LIMIT:
+        raise UserError(f"--seed must be in [0, {TRAIN_SEED_LIMIT} - n_envs] (evaluation uses "
+                        f"the seeds above), got {seed}")
+    kwargs = ppo_kwargs(hp, where)
+    normalize = normalize_option(hp.get("normalize", False), where)
+    timeout = args.timeout if args.timeout is not None else hp.get("timeout", "bootstrap")
+    if timeout not in TIMEOUT_MODES:
+        raise UserError(f"{where}: timeout must be one of {list(TIMEOUT_MODES)}, "
+                        f"got {timeout!r}")
+    scenario_name = args.scenario if args.scenario is not None else "paper"
+    try:
+        sc = resolve_scenario(scenario_name)
+    except UserError:
+        raise
+    except (ValueError, TypeError, OSError) as exc:
+        raise UserError(f"--scenario {scenario_name}: {exc}") from None
+    sc = apply_env_kwargs(sc, hp.get("env_kwargs"), f"{where}: env_kwargs")
+    if args.heading_encoding is not None:
+        sc = sc.with_overrides(observation=dataclasses.replace(
+            sc.observation, heading_encoding=args.heading_encoding))
+    return {
+        "scenario": sc, "scenario_arg": scenario_name, "steps": steps, "n_envs": n_envs,
+        "seed": seed, "hyperparams_file": None if args.hyperparams is None
+        else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs,
+        "vec": args.vec or "dummy", "timeout": timeout, "normalize_reward": normalize,
+        "eval_freq": args.eval_freq or PAPER_EVAL_FREQ,
+        "eval_episodes": args.eval_episodes or _positive_int(
+            hp.get("eval_episodes", PAPER_EVAL_EPISODES), f"{where}: eval_episodes"),
+        "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
+    }
+
+
+
+def _default_run_dir(sc: Scenario, seed: int) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", sc.name) or "scenario"
+    return Path("runs") / f"{name}-{stamp}-s{seed}"
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    if args.threads < 1:
+        raise UserError(f"--threads must be a positive integer, got {args.threads}")
+    torch.set_num_threads(args.threads)
+    if args.resume is not None:
+        return _resume(args)
+    settings = _resolve_settings(args)
+    sc: Scenario = settings["scenario"]
+    run_dir = args.out if args.out is not None else _default_run_dir(sc, settings["seed"])
+    record = RunDirectory(run_dir)
+    if record.is_run:
+        raise UserError(f"--out {run_dir}: already holds a run; use --resume {run_dir} to "
+                        "continue it, or choose another directory")
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {run_dir}: cannot create it ({exc.strerror})") from None
+    scenario_file = record.save_scenario(sc)
+    config = {
+        "command": _command_line(),
+        "argv": sys.argv,
+        "cwd": os.getcwd(),
+        "env_id": ENV_ID,
+        "scenario": settings["scenario_arg"],
+        "scenario_name": sc.name,
+        "scenario_file": scenario_file.name,
+        "heading_encoding": sc.observation.heading_encoding,
+        "steps": settings["steps"],
+        "n_envs": settings["n_envs"],
+        "seed": settings["seed"],
+        "vec": settings["vec"],
+        "timeout": settings["timeout"],
+        "normalize_reward": settings["normalize_reward"],
+        "hyperparams_file": settings["hyperparams_file"],
+        "hyperparams": settings["hyperparams"],
+        "ppo_kwargs": {k: repr(v) if callable(v) else v
+                       for k, v in settings["ppo_kwargs"].items()},
+        "eval_freq": settings["eval_freq"],
+        "eval_episodes": settings["eval_episodes"],
+        "eval_seeds": "acas_marl.seeding.callback_seeds(seed, n, start) (episode counter "
+                      "over the run)",
+        "checkpoint_freq": settings["checkpoint_freq"],
+        "threads": args.threads,
+        "versions": package_versions(),
+        "platform": platform.platform(),
+        "started": _dt.datetime.now().isoformat(timespec="seconds"),
+    }
+    record.write_config(config)
+    from stable_baselines3 import PPO
+
+    env = make_train_env(sc, settings["n_envs"], settings["vec"], settings["timeout"],
+                         settings["normalize_reward"],
+                         float(settings["ppo_kwargs"].get("gamma", 0.99)))
+    model = PPO("MlpPolicy", env, seed=settings["seed"], device="cpu",
+                tensorboard_log=str(run_dir / "tb"), **settings["ppo_kwargs"])
+    state: dict[str, Any] = {"timesteps": 0, "best_mean_reward": None, "best_timesteps": None,
+             "eval_episodes_done": 0, "last_checkpoint": None, "segments": []}
+    return _train(model, sc, run_dir, settings["seed"], settings["steps"], settings, state,
+                  progress=not args.no_progress, reset_num_timesteps=True)
+
+
+def _command_line() -> str:
+    """The command as the user typed it (``acas-marl train ...`` for the console script and
+    for ``python -m acas_marl.cli``)."""
+    prog = Path(sys.argv[0]).name
+    if prog in ("acas-marl", "cli.py", "__main__.py"):
+        prog = "acas-marl"
+    return shlex.join([prog, *sys.argv[1:]])
+
+
+def _resume(args: argparse.Namespace) -> int:
+    from stable_baselines3 import PPO
+
+    run_dir: Path = args.resume
+    for opt in ("scenario", "hyperparams", "n_envs", "seed", "heading_encoding", "vec", "timeout",
+                "out"):
+        if getattr(args, opt) is not None:
+            raise UserError(f"--resume continues a run with its own settings; drop "
+                            f"--{opt.replace('_', '-')}")
+    record = RunDirectory(run_dir)
+    if not record.is_run:
+        raise UserError(f"--resume {run_dir}: not a training run directory (no config.json)")
+    config = record.config()
+    state = record.state()
+    sc = record.scenario()
+    ckpts = record.checkpoints()
+    if not ckpts:
+        raise UserError(f"--resume {run_dir}: no checkpoint to resume from")
+    ckpt = ckpts[-1]
+    steps = args.steps if args.steps is not None else config["steps"]
+    _positive("--steps", steps)
+    settings = dict(config)
+    for name in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+        if getattr(args, name) is not None:
+            _positive("--" + name.replace("_", "-"), getattr(args, name))
+            settings[name] = getattr(args, name)
+    env = make_train_env(sc, config["n_envs"], config["vec"],
+                         config.get("timeout", "bootstrap"), config.get("normalize_reward", False),
+                         float(config["hyperparams"].get("gamma", 0.99)))
+    model = PPO.load(ckpt, env=env, device="cpu")
+    done = int(model.num_timesteps)
+    if done >= steps:
+        print(f"{run_dir}: already trained for {done} >= {steps} steps", file=sys.stderr)
+        return 0
+    # fresh encounter streams for the resumed segment, still in the training range
+    reseed = int(np.random.SeedSequence([config["seed"], done]).generate_state(1)[0])
+    env.seed(reseed % (TRAIN_SEED_LIMIT - config["n_envs"]))
+    model.set_random_seed(reseed)
+    state["timesteps"] = done
+    state["resumed_from"] = str(ckpt.relative_to(run_dir))
+    print(f"resuming {run_dir} from {ckpt.name} at {done} steps", file=sys.stderr)
+    return _train(model, sc, run_dir, config["seed"], steps, settings, state,
+                  progress=not args.no_progress, reset_num_timesteps=False)
+
+
+def _train(
+    model: Any, sc: Scenario, run_dir: Path, seed: int, steps: int, settings: Mapping[str, Any],
+    state: dict[str, Any], progress: bool, reset_num_timesteps: bool,
+) -> int:
+    if len(sc.learning_agents) > 1:  # all learning aircraft fly the policy being trained
+        from acas_marl.envs.shared_policy import JointEvalEnv
+
+        eval_env: Any = JointEvalEnv(sc)
+    else:
+        eval_env = AcasGymEnv(sc)
+    monitor = make_monitor(
+        run_dir, eval_env, seed, settings["eval_freq"], settings["eval_episodes"],
+        settings["checkpoint_freq"], steps, state, progress,
+    )
+    signals = {"n": 0}
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        signals["n"] += 1
+        monitor.stop_requested = True
+        if signals["n"] > 1:
+            raise KeyboardInterrupt
+        print(f"\nacas-marl train: {signal.Signals(signum).name}: stopping after this step "
+              "(again to abort)", file=sys.stderr)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    start_steps = int(model.num_timesteps)
+    t0 = time.perf_counter()
+    try:
+        # with reset_num_timesteps=False SB3 adds the steps already done
+        model.learn(total_timesteps=steps - start_steps,
+                    callback=monitor, tb_log_name="ppo", reset_num_timesteps=reset_num_timesteps)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    wall = time.perf_counter() - t0
+    interrupted = monitor.stop_requested
+    ckpt = monitor.checkpoint()
+    done = int(model.num_timesteps)
+    if not interrupted:
+        save_model_atomic(model, run_dir / "final_model.zip")
+    if not (run_dir / "best_model.zip").exists():
+        # no evaluation happened yet (tiny budgets, early stop): the latest policy is the best
+        save_model_atomic(model, run_dir / "best_model.zip")
+    segment = {"start_timesteps": start_steps, "end_timesteps": done,
+               "wall_time_s": round(wall, 2),
+               "steps_per_s": round((done - start_steps) / wall, 1) if wall > 0 else None,
+               "interrupted": interrupted}
+    state["segments"] = [*state.get("segments", []), segment]
+    state["timesteps"] = done
+    state["last_checkpoint"] = str(ckpt.relative_to(run_dir))
+    write_json_atomic(run_dir / "state.json", state)
+    total_wall = sum(s["wall_time_s"] for s in state["segments"])
+    write_json_atomic(run_dir / "train_summary.json", {
+        "timesteps": done, "target_steps": steps, "complete": done >= steps,
+        "wall_time_s": round(total_wall, 2),
+        "steps_per_s": round(sum(s["end_timesteps"] - s["start_timesteps"]
+                                 for s in state["segments"]) / total_wall, 1)
+        if total_wall > 0 else None,
+        "best_mean_reward": state["best_mean_reward"],
+        "best_timesteps": state["best_timesteps"], "segments": state["segments"],
+    })
+    status = "interrupted" if interrupted else "finished"
+    print(f"{status} at {done} steps in {wall:.1f} s ({segment['steps_per_s']} steps/s); "
+          f"best model: {run_dir / 'best_model.zip'}", file=sys.stderr)
+    return 130 if interrupted else 0
+
