@@ -12,7 +12,8 @@ import pytest
 from gymnasium.utils import seeding
 
 import acas_marl
-from acas_marl.sim.core import ACTIVE, O_D_SEP, O_REWARD, O_X, OUTCOME_NAMES, Core
+from acas_marl.sim.core import ACTIVE, O_D_SEP, O_REWARD, O_X, Core
+from acas_marl.sim.outcome import outcome_label
 
 SEEDS = list(range(1000))
 
@@ -66,7 +67,7 @@ def _batch(seeds: list[int]) -> list[dict]:
     steps = np.stack(live_steps).sum(axis=0)  # an aircraft stays finished once it finishes
     return [
         {
-            "outcome": OUTCOME_NAMES[int(core.status[e, 0])],
+            "outcome": outcome_label(core.status[e, 0]),
             "steps": int(steps[e]),
             "obs": obs_a[: steps[e] + 1, e],
             "rewards": rew_a[: steps[e], e],

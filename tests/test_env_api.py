@@ -16,7 +16,8 @@ from pettingzoo.test import (
 )
 
 import acas_marl
-from acas_marl.envs.parallel import GOAL_KEYS, INFO_KEYS, EpisodeFinishedError
+from acas_marl.envs.info import GOAL_KEYS, INFO_KEYS
+from acas_marl.envs.parallel import EpisodeFinishedError
 from acas_marl.envs.wrappers import ScriptedAgents
 
 ZERO = np.zeros(1, dtype=np.float32)

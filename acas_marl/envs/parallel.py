@@ -11,22 +11,15 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from acas_marl.envs.info import InfoBuilder
 from acas_marl.sim.core import (
     ACTIVE,
-    O_INTRUDER,
     O_REWARD,
-    OUTCOME_NAMES,
-    OUTPUT_FIELDS,
     Core,
-    observation_bounds,
-    observation_names,
 )
+from acas_marl.sim.observation import observation_bounds, observation_names
 from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import resolve_scenario
-
-#: Info keys of every aircraft, in order; an aircraft without a goal lacks ``GOAL_KEYS``.
-INFO_KEYS: tuple[str, ...] = tuple(k for k in OUTPUT_FIELDS if k not in ("intruder", "reward"))
-GOAL_KEYS: tuple[str, ...] = ("d_goal", "d_dev", "phi_goal")
 
 
 class EpisodeFinishedError(RuntimeError):
@@ -173,15 +166,7 @@ class AcasParallelEnv(ParallelEnv):
             low, high = observation_bounds(sc, i)
             self._observation_space[a] = spaces.Box(low, high, dtype=np.float32)
         self.observation_names = observation_names(sc)
-        # which output fields go into each aircraft's info
-        self._info_cols: list[tuple[tuple[str, ...], list[int]]] = []
-        for ac in sc.aircraft:
-            keys = (
-                INFO_KEYS
-                if ac.goal is not None
-                else tuple(k for k in INFO_KEYS if k not in GOAL_KEYS)
-            )
-            self._info_cols.append((keys, [OUTPUT_FIELDS.index(k) for k in keys]))
+        self._info = [InfoBuilder(sc, i) for i in range(len(sc.aircraft))]
         self._actions = np.zeros((1, len(self.possible_agents)))
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._seeded = False
@@ -271,21 +256,12 @@ class AcasParallelEnv(ParallelEnv):
         self, agents: list[str]
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         obs_all = self.core.obs[0].copy()  # fresh array each step: returned views stay valid
-        O = self.core.O[0]
-        status = self.core.status[0]
-        names = self.possible_agents
         obs: dict[str, np.ndarray] = {}
         infos: dict[str, dict[str, Any]] = {}
         for agent in agents:
             i = self._index[agent]
             obs[agent] = obs_all[i]
-            keys, cols = self._info_cols[i]
-            row = O[i].tolist()
-            info = dict(zip(keys, [row[c] for c in cols], strict=True))
-            j = int(row[O_INTRUDER])
-            info["intruder"] = names[j] if j >= 0 else None
-            info["outcome"] = OUTCOME_NAMES.get(int(status[i]))
-            infos[agent] = info
+            infos[agent] = self._info[i].one(self.core, 0)
         return obs, infos
 
     # -- rendering ------------------------------------------------------------------------------

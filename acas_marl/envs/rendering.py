@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from acas_marl.sim.core import ACTIVE, COLLISION, GOAL, S_PSI, S_X, S_Y, Core
+from acas_marl.sim.outcome import Outcome
 from acas_marl.sim.scenario import Scenario
 
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown")
@@ -86,7 +87,7 @@ class Renderer:
                 color=colour,
                 length_includes_head=True,
             )
-            label = names[i] + ("" if st == ACTIVE else f" ({_OUTCOME.get(st, '')})")
+            label = names[i] + ("" if st == ACTIVE else f" ({Outcome(st).label})")
             ax.text(x + ac.r_collision, y + ac.r_collision, label, fontsize=8, color=colour)
         t = float(core.steps[0]) * self.scenario.dt
         ax.text(
@@ -110,4 +111,3 @@ class Renderer:
             self._plt.close(self.fig)
 
 
-_OUTCOME = {GOAL: "goal", COLLISION: "collision", 3: "timeout"}

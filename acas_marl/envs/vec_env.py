@@ -24,19 +24,16 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from acas_marl.envs.parallel import GOAL_KEYS, INFO_KEYS
+from acas_marl.envs.info import InfoBuilder
 from acas_marl.errors import UserError
 from acas_marl.sim.core import (
     A_RETURN,
     ACTIVE,
-    O_INTRUDER,
     O_REWARD,
-    OUTCOME_NAMES,
-    OUTPUT_FIELDS,
     TIMEOUT,
     Core,
-    observation_bounds,
 )
+from acas_marl.sim.observation import observation_bounds
 from acas_marl.sim.policies import Policy, single_learner_policies
 from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import resolve_scenario
@@ -136,13 +133,7 @@ class BatchedVecEnv(VecEnv):
         observation_space = spaces.Box(low, high, dtype=np.float32)
         action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         super().__init__(n, observation_space, action_space)
-        keys = (
-            INFO_KEYS
-            if sc.aircraft[self.agent_index].goal is not None
-            else tuple(k for k in INFO_KEYS if k not in GOAL_KEYS)
-        )
-        self._info_keys = keys
-        self._info_cols = np.asarray([OUTPUT_FIELDS.index(k) for k in keys], dtype=np.int64)
+        self._info = InfoBuilder(sc, self.agent_index)
         self._actions = np.zeros((n, len(sc.aircraft)))
         self._pending: np.ndarray | None = None
         self._rngs: list[np.random.Generator | None] = [None] * n
@@ -272,27 +263,7 @@ class BatchedVecEnv(VecEnv):
 
     def _raw_info(self, k: int) -> dict[str, Any]:
         """The learning aircraft's info in env k, as ``AcasParallelEnv`` writes it."""
-        ai = self.agent_index
-        row = self.core.O[k, ai].tolist()
-        info: dict[str, Any] = dict(
-            zip(self._info_keys, [row[c] for c in self._info_cols.tolist()], strict=True)
-        )
-        j = int(row[O_INTRUDER])
-        info["intruder"] = self.scenario.agents[j] if j >= 0 else None
-        info["outcome"] = OUTCOME_NAMES.get(int(self.core.status[k, ai]))
-        return info
+        return self._info.one(self.core, k)
 
     def _raw_infos(self) -> list[dict[str, Any]]:
-        ai = self.agent_index
-        rows = self.core.O[:, ai][:, self._info_cols].tolist()
-        intruders = self.core.O[:, ai, O_INTRUDER].astype(np.int64).tolist()
-        statuses = self.core.status[:, ai].tolist()
-        names = self.scenario.agents
-        keys = self._info_keys
-        infos = []
-        for row, j, s in zip(rows, intruders, statuses, strict=True):
-            info: dict[str, Any] = dict(zip(keys, row, strict=True))
-            info["intruder"] = names[j] if j >= 0 else None
-            info["outcome"] = OUTCOME_NAMES.get(s)
-            infos.append(info)
-        return infos
+        return self._info.many(self.core)

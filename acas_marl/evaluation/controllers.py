@@ -14,9 +14,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from acas_marl.errors import UserError
-from acas_marl.sim.core import (
-    observation_size,
-)
+from acas_marl.sim.observation import observation_size
 from acas_marl.sim.scenario import Scenario
 
 

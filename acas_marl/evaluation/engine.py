@@ -43,10 +43,10 @@ from acas_marl.sim.core import (
     O_V_CLOSING,
     O_X,
     O_Y,
-    OUTCOME_NAMES,
     TIMEOUT,
     Core,
 )
+from acas_marl.sim.outcome import Outcome
 from acas_marl.sim.policies import Policy, StraightFlight, scenario_policies
 from acas_marl.sim.scenario import Scenario
 
@@ -325,7 +325,6 @@ def run_reference(
     outcome = np.zeros((n, N), dtype=np.int8)
     steps_out = np.zeros(n, dtype=np.int64)
     acc = np.zeros((n, N, A_T_END + 1 - A_PATH))
-    codes = {v: k for k, v in OUTCOME_NAMES.items()}
     for k, s in enumerate(seeds.tolist()):
         obs, _ = env.reset(seed=int(s))
         final: dict[str, int] = {}
@@ -336,7 +335,7 @@ def run_reference(
             n_steps += 1
             for a, info in {**infos, **env.scripted_infos}.items():
                 if info["outcome"] is not None:
-                    final[a] = codes[info["outcome"]]
+                    final[a] = int(Outcome.from_label(info["outcome"]))
         for i, a in enumerate(names):
             outcome[k, i] = final.get(a, TIMEOUT)
         steps_out[k] = n_steps

@@ -13,8 +13,8 @@ import numpy as np
 from acas_marl.evaluation.engine import TRAJECTORY_FIELDS, EpisodeResults, d_safe, primary_aircraft
 from acas_marl.sim.core import (
     ACCUMULATOR_FIELDS,
-    OUTCOME_NAMES,
 )
+from acas_marl.sim.outcome import Outcome
 from acas_marl.sim.scenario import Scenario
 
 CSV_FIELDS: tuple[str, ...] = (
@@ -56,7 +56,7 @@ def write_episodes_csv(path: Path, runs: Mapping[str, EpisodeResults]) -> None:
         w.writerow(csv_header(sc))
         for name, res in runs.items():
             n = res.n
-            names = np.array([OUTCOME_NAMES.get(c, "timeout") for c in range(4)])
+            names = np.array([o.label for o in Outcome if o >= 0])  # indexed by the code
             outc = np.clip(res.outcome, 0, 3)
             cols: list[list[Any]] = [
                 [name] * n, list(range(n)), res.seeds.tolist(), names[outc[:, i0]].tolist(),

@@ -11,11 +11,9 @@ import numpy as np
 
 from acas_marl.evaluation.engine import EpisodeResults, d_safe, primary_aircraft
 from acas_marl.sim.core import (
-    COLLISION,
     GOAL,
-    OUTCOME_NAMES,
-    TIMEOUT,
 )
+from acas_marl.sim.outcome import FINAL, Outcome
 
 
 def _finite(x: float) -> float | None:
@@ -45,7 +43,7 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
     i = primary_aircraft(sc)
     n = res.n
     out = res.outcome[:, i]
-    counts = {OUTCOME_NAMES[c]: int(np.count_nonzero(out == c)) for c in (GOAL, COLLISION, TIMEOUT)}
+    counts = {o.label: int(np.count_nonzero(out == o)) for o in FINAL}
     k_nmac = int(np.count_nonzero(res.nmac))
     min_sep = res.metric("min_d_sep", i)
     ds = d_safe(sc, i)
@@ -54,7 +52,7 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
     order = np.argsort(min_sep, kind="stable")[: min(worst, n)]
     worst_rows = [
         {
-            "episode": int(e), "seed": int(res.seeds[e]), "outcome": OUTCOME_NAMES[int(out[e])],
+            "episode": int(e), "seed": int(res.seeds[e]), "outcome": Outcome(int(out[e])).label,
             "min_d_sep": _finite(float(min_sep[e])),
             "min_abs_d_cpa": _finite(float(res.metric("min_abs_d_cpa", i)[e])),
             "steps": int(res.steps[e]),

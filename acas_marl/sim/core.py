@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from acas_marl.sim.observation import ObservationLayout
+from acas_marl.sim.outcome import Outcome
 from acas_marl.sim.physics import (
     advance,
     goal_geometry,
@@ -29,13 +31,12 @@ from acas_marl.sim.physics import (
 )
 from acas_marl.sim.scenario import Scenario
 
-# --- status codes (ST array) -------------------------------------------------------------------
-IDLE = -1  #: never reset
-ACTIVE = 0
-GOAL = 1
-COLLISION = 2
-TIMEOUT = 3
-OUTCOME_NAMES = {GOAL: "goal", COLLISION: "collision", TIMEOUT: "timeout"}
+# --- status codes (ST array): acas_marl.sim.outcome.Outcome, as plain ints for the kernels -----
+IDLE = int(Outcome.IDLE)
+ACTIVE = int(Outcome.ACTIVE)
+GOAL = int(Outcome.GOAL)
+COLLISION = int(Outcome.COLLISION)
+TIMEOUT = int(Outcome.TIMEOUT)
 
 # --- state fields S[e, i, :] ------------------------------------------------------------------
 S_X, S_Y, S_PSI, S_COS, S_SIN, S_X0, S_Y0, S_DGOAL0, S_DDEVMAX, S_DGOALMAX = range(10)
@@ -163,6 +164,20 @@ def r_d_goal(d_goal: float, d_goalmax: float, k: float) -> float:
     if u <= 0.0:
         return 0.0
     return min(1.0, power(u, k))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _put_angle(
+    OBS: Arr, e: int, i: int, k: int, deg: float, s: float, c: float, sincos: bool,
+    normalise: bool,
+) -> int:
+    """Write an angle at ``OBS[e, i, k]``: (sin, cos) given, or deg (/ 360); the next index."""
+    if sincos:
+        OBS[e, i, k] = s
+        OBS[e, i, k + 1] = c
+        return k + 2
+    OBS[e, i, k] = deg / 360.0 if normalise else deg
+    return k + 1
 
 
 # --- kernels ----------------------------------------------------------------------------------
@@ -298,45 +313,23 @@ def _outputs(
         O[e, i, O_R_DGOAL] = rgoal
         O[e, i, O_R_STEP] = r_step
         O[e, i, O_D_T] = d_t if has_goal else 0.0
-        # observation (eq. 21), then K intruder triples
-        k = 0
-        if normalise:
-            OBS[e, i, k] = t / T
-        else:
-            OBS[e, i, k] = t
-        k += 1
-        if sincos:
-            OBS[e, i, k] = S[e, i, S_SIN]
-            OBS[e, i, k + 1] = S[e, i, S_COS]
-            k += 2
-        else:
-            OBS[e, i, k] = psi_deg / 360.0 if normalise else psi_deg
-            k += 1
+        # observation (eq. 21, acas_marl.sim.observation), then K intruder triples
+        OBS[e, i, 0] = t / T if normalise else t
+        k = _put_angle(OBS, e, i, 1, psi_deg, S[e, i, S_SIN], S[e, i, S_COS], sincos, normalise)
         if has_goal:
-            if normalise:
-                OBS[e, i, k] = d_dev / (v * T)
-                OBS[e, i, k + 1] = d_goal / S[e, i, S_DGOALMAX]
-            else:
-                OBS[e, i, k] = d_dev
-                OBS[e, i, k + 1] = d_goal
+            OBS[e, i, k] = d_dev / (v * T) if normalise else d_dev
+            OBS[e, i, k + 1] = d_goal / S[e, i, S_DGOALMAX] if normalise else d_goal
         else:
             OBS[e, i, k] = 0.0
             OBS[e, i, k + 1] = 0.0
         k += 2
-        if sincos:
-            if has_goal:
-                OBS[e, i, k] = math.sin(math.radians(phi_goal))
-                OBS[e, i, k + 1] = math.cos(math.radians(phi_goal))
-            else:
-                OBS[e, i, k] = 0.0
-                OBS[e, i, k + 1] = 0.0
-            k += 2
-        else:
-            if has_goal:
-                OBS[e, i, k] = phi_goal / 360.0 if normalise else phi_goal
-            else:
-                OBS[e, i, k] = 0.0
-            k += 1
+        if has_goal and sincos:
+            rad = math.radians(phi_goal)
+            k = _put_angle(OBS, e, i, k, phi_goal, math.sin(rad), math.cos(rad), True, normalise)
+        elif has_goal:
+            k = _put_angle(OBS, e, i, k, phi_goal, 0.0, 0.0, False, normalise)
+        else:  # no goal: zeros in either encoding
+            k = _put_angle(OBS, e, i, k, 0.0, 0.0, 0.0, sincos, False)
         v_norm = v + vmax
         for m in range(K):
             if m < n_int:
@@ -581,75 +574,6 @@ def step_kernel(
 
 
 # --- the Python face of the core --------------------------------------------------------------
-def observation_size(scenario: Scenario) -> int:
-    """Length of an aircraft's observation vector: 5 (or 7 with sincos) + 3 K."""
-    own = 7 if scenario.observation.heading_encoding == "sincos" else 5
-    return own + 3 * scenario.observation.n_intruders
-
-
-def observation_names(scenario: Scenario) -> tuple[str, ...]:
-    """Feature names of the observation vector, in order."""
-    sincos = scenario.observation.heading_encoding == "sincos"
-    names = ["t"]
-    names += ["sin_psi", "cos_psi"] if sincos else ["psi"]
-    names += ["d_dev", "d_goal"]
-    names += ["sin_phi_goal", "cos_phi_goal"] if sincos else ["phi_goal"]
-    for m in range(scenario.observation.n_intruders):
-        names += [f"d_sep_{m}", f"d_cpa_{m}", f"v_closing_{m}"]
-    return tuple(names)
-
-
-def observation_bounds(scenario: Scenario, index: int) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds that every observation of aircraft ``index`` lies in (float32 arrays).
-
-    They follow from the physics: nobody can be farther than the airspace diagonal plus both
-    aircraft's flight over an episode, d_dev cannot exceed V T, and so on. A margin of 1 %
-    covers floating-point rounding.
-    """
-    sc = scenario
-    ac = sc.aircraft[index]
-    T = sc.t_episode
-    D = sc.airspace.diagonal
-    vmax = max(a.speed for a in sc.aircraft)
-    v = ac.speed
-    sincos = sc.observation.heading_encoding == "sincos"
-    norm = sc.observation.normalise
-    d_sep_max = D + 2.0 * vmax * T
-    d_goalmax = 0.0
-    if ac.goal is not None:
-        d_goalmax = D + v * T
-    lo: list[float] = []
-    hi: list[float] = []
-
-    def add(a: float, b: float) -> None:
-        lo.append(a)
-        hi.append(b)
-
-    add(0.0, 1.0 if norm else T)
-    if sincos:
-        add(-1.0, 1.0)
-        add(-1.0, 1.0)
-    else:
-        add(0.0, 1.0 if norm else 360.0)
-    add(-1.0 if norm else -v * T, 1.0 if norm else v * T)
-    add(0.0, 1.0 if norm else d_goalmax)
-    if sincos:
-        add(-1.0, 1.0)
-        add(-1.0, 1.0)
-    else:
-        add(0.0, 1.0 if norm else 360.0)
-    v_norm = v + vmax
-    for _ in range(sc.observation.n_intruders):
-        add(0.0, 1.0 if norm else d_sep_max)
-        c = d_sep_max / D if norm else d_sep_max
-        add(-c, c)
-        add(-1.0 if norm else -v_norm, 1.0 if norm else v_norm)
-    low = np.asarray(lo, dtype=np.float64)
-    high = np.asarray(hi, dtype=np.float64)
-    margin = 0.01 * (high - low)
-    return (low - margin).astype(np.float32), (high + margin).astype(np.float32)
-
-
 @dataclass(frozen=True)
 class _Packed:
     P: np.ndarray
@@ -686,9 +610,10 @@ def pack(scenario: Scenario) -> _Packed:
     G[G_K_GOAL] = r.k_d_goal
     G[G_TIME_DISC] = 1.0 if r.time_discount else 0.0
     G[G_SHARED] = 1.0 if team else 0.0
-    G[G_NORMALISE] = 1.0 if sc.observation.normalise else 0.0
-    G[G_SINCOS] = 1.0 if sc.observation.heading_encoding == "sincos" else 0.0
-    G[G_N_INTR] = sc.observation.n_intruders
+    layout = ObservationLayout.of(sc)
+    G[G_NORMALISE] = 1.0 if layout.normalise else 0.0
+    G[G_SINCOS] = 1.0 if layout.sincos else 0.0
+    G[G_N_INTR] = layout.n_intruders
     G[G_DIAG] = sc.airspace.diagonal
     G[G_VMAX] = max(a.speed for a in sc.aircraft)
     G[G_DDEVMAX] = r.d_devmax if r.d_devmax is not None else -1.0
@@ -716,7 +641,8 @@ class Core:
         E, N = n_encounters, len(scenario.aircraft)
         self.n_encounters = E
         self.n_aircraft = N
-        self.obs_dim = observation_size(scenario)
+        self.layout = ObservationLayout.of(scenario)
+        self.obs_dim = self.layout.size
         self.S = np.zeros((E, N, NS))
         self.status = np.full((E, N), IDLE, dtype=np.int64)
         self.steps = np.zeros(E, dtype=np.int64)

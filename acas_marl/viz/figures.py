@@ -28,9 +28,9 @@ import numpy as np
 
 from acas_marl.errors import UserError
 from acas_marl.run_record import SCENARIO, RunDirectory, scenario_for
+from acas_marl.sim.outcome import FINAL, Outcome
 
 _OUTCOME_COLOURS = {"goal": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
-_STATUS_NAMES = {1: "goal", 2: "collision", 3: "timeout"}
 
 
 
@@ -105,9 +105,9 @@ def plot_trajectories(traj: Any, run: str, scenario: Any, path: Path, dpi: int) 
         for k in np.flatnonzero(outcome[:, primary] == code).tolist():
             x, y = data[k, :, primary, ix], data[k, :, primary, iy]
             ok = np.isfinite(x)
-            ax.plot(x[ok], y[ok], color=_OUTCOME_COLOURS[_STATUS_NAMES[code]], lw=0.5,
+            ax.plot(x[ok], y[ok], color=_OUTCOME_COLOURS[Outcome(code).label], lw=0.5,
                     alpha=0.35 if code == 1 else 0.8)
-    counts = {n: int(np.sum(outcome[:, primary] == c)) for c, n in _STATUS_NAMES.items()}
+    counts = {o.label: int(np.sum(outcome[:, primary] == o)) for o in FINAL}
     handles = [Line2D([], [], color=_OUTCOME_COLOURS[n], label=f"{n} ({counts[n]})")
                for n in ("goal", "collision", "timeout")]
     handles.append(Line2D([], [], color="0.55", label="other aircraft"))

@@ -1,0 +1,150 @@
+"""The observation vector of one aircraft: its features, their order, scaling and bounds.
+
+Eq. 21 of the paper, normalised as its authors did, then ``K`` threat-ordered intruder triples::
+
+    [t, psi, d_dev, d_goal, phi_goal, (d_sep, d_cpa, v_closing) x K]
+
+With ``heading_encoding: sincos`` each angle is written as its sine and cosine instead of
+``angle / 360``, which jumps from 1 to 0 at East, where the paper's ownship flies. Intruders are
+ordered by threat (closing ones first, each group nearest first); missing intruders are padded
+as far away, with a wide miss, diverging. :class:`ObservationLayout` is the one description the
+core writes by and the environments, docs and plots read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from acas_marl.sim.scenario import Scenario
+
+#: Own features of the paper's encoding, in order (eq. 21).
+PAPER_OWN: tuple[str, ...] = ("t", "psi", "d_dev", "d_goal", "phi_goal")
+#: Own features with sin/cos angles, in order.
+SINCOS_OWN: tuple[str, ...] = (
+    "t", "sin_psi", "cos_psi", "d_dev", "d_goal", "sin_phi_goal", "cos_phi_goal",
+)
+#: Features of each observed intruder, in order.
+INTRUDER: tuple[str, ...] = ("d_sep", "d_cpa", "v_closing")
+
+
+@dataclass(frozen=True)
+class Feature:
+    """One entry of the observation vector.
+
+    Attributes:
+        name: feature name (``d_sep_0`` for the first intruder's separation).
+        unit: unit of the raw value (``m``, ``s``, ``deg``, ``m/s``, ``1``).
+        normaliser: what the raw value is divided by when the observation is normalised,
+            as a formula of the scenario's symbols (``1`` for sines and cosines).
+        low, high: bounds of the value as observed (normalised or raw).
+    """
+
+    name: str
+    unit: str
+    normaliser: str
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """The observation of the aircraft of a scenario (same layout for every aircraft).
+
+    Attributes:
+        sincos: angles as sin/cos pairs (``heading_encoding: sincos``) or ``angle / 360``.
+        normalise: features divided by their normalisers (the authors' scaling).
+        n_intruders: intruder triples ``K``.
+    """
+
+    sincos: bool
+    normalise: bool
+    n_intruders: int
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> ObservationLayout:
+        ob = scenario.observation
+        return cls(ob.heading_encoding == "sincos", bool(ob.normalise), int(ob.n_intruders))
+
+    @property
+    def own_names(self) -> tuple[str, ...]:
+        return SINCOS_OWN if self.sincos else PAPER_OWN
+
+    @property
+    def n_own(self) -> int:
+        return len(self.own_names)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Feature names, in order."""
+        tail = [f"{f}_{m}" for m in range(self.n_intruders) for f in INTRUDER]
+        return (*self.own_names, *tail)
+
+    @property
+    def size(self) -> int:
+        """Length of the vector: 5 (7 with sincos) + 3 K."""
+        return self.n_own + len(INTRUDER) * self.n_intruders
+
+    def features(self, scenario: Scenario, index: int) -> tuple[Feature, ...]:
+        """Every feature of aircraft ``index`` with its unit, normaliser and bounds.
+
+        The bounds follow from the physics: nobody can be farther than the airspace diagonal
+        D plus both aircraft's flight over an episode, |d_dev| cannot exceed V T, and so on.
+        They carry no margin (:meth:`bounds` adds one).
+        """
+        sc = scenario
+        ac = sc.aircraft[index]
+        T = sc.t_episode
+        D = sc.airspace.diagonal
+        v = ac.speed
+        vmax = max(a.speed for a in sc.aircraft)
+        d_sep_max = D + 2.0 * vmax * T
+        d_goalmax = D + v * T if ac.goal is not None else 0.0
+        v_norm = v + vmax
+        n = self.normalise
+        out: list[Feature] = [Feature("t", "s", "T_episode", 0.0, 1.0 if n else T)]
+
+        def angle(name: str) -> None:
+            if self.sincos:
+                out.append(Feature(f"sin_{name}", "1", "1", -1.0, 1.0))
+                out.append(Feature(f"cos_{name}", "1", "1", -1.0, 1.0))
+            else:
+                out.append(Feature(name, "deg", "360", 0.0, 1.0 if n else 360.0))
+
+        angle("psi")
+        out.append(Feature("d_dev", "m", "V T_episode", -1.0 if n else -v * T, 1.0 if n else v * T))
+        out.append(Feature("d_goal", "m", "d_goal(0) + V T_episode", 0.0, 1.0 if n else d_goalmax))
+        angle("phi_goal")
+        c = d_sep_max / D if n else d_sep_max
+        for m in range(self.n_intruders):
+            out.append(Feature(f"d_sep_{m}", "m", "D + 2 V_max T_episode", 0.0,
+                               1.0 if n else d_sep_max))
+            out.append(Feature(f"d_cpa_{m}", "m", "D", -c, c))
+            out.append(Feature(f"v_closing_{m}", "m/s", "V + V_max", -1.0 if n else -v_norm,
+                               1.0 if n else v_norm))
+        return tuple(out)
+
+    def bounds(self, scenario: Scenario, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) float32 arrays that every observation of aircraft ``index`` lies in,
+        with a margin of 1 % of the range for floating-point rounding."""
+        feats = self.features(scenario, index)
+        low = np.array([f.low for f in feats], dtype=np.float64)
+        high = np.array([f.high for f in feats], dtype=np.float64)
+        margin = 0.01 * (high - low)
+        return (low - margin).astype(np.float32), (high + margin).astype(np.float32)
+
+
+def observation_size(scenario: Scenario) -> int:
+    """Length of an aircraft's observation vector in ``scenario``."""
+    return ObservationLayout.of(scenario).size
+
+
+def observation_names(scenario: Scenario) -> tuple[str, ...]:
+    """Feature names of the observation vector, in order."""
+    return ObservationLayout.of(scenario).names
+
+
+def observation_bounds(scenario: Scenario, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of aircraft ``index``'s observations (:meth:`ObservationLayout.bounds`)."""
+    return ObservationLayout.of(scenario).bounds(scenario, index)
