@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -12,11 +13,17 @@ import pytest
 from gymnasium.utils import seeding
 
 import acas_marl
-from acas_marl.sim.core import ACTIVE, O_D_SEP, O_REWARD, O_X, Core
+from acas_marl.sim.core import (
+    ACTIVE,
+    O_COST,
+    O_D_CPA,
+    O_D_SEP,
+    O_REWARD,
+    O_V_CLOSING,
+    O_X,
+    Core,
+)
 from acas_marl.sim.outcome import outcome_label
-
-SEEDS = list(range(1000))
-
 
 #: Deterministic, encounter-dependent manoeuvres (row = seed % 7, column = step), looked up by
 #: both paths so that they feed the core bit-identical actions and the test exercises turning.
@@ -77,10 +84,10 @@ def _batch(seeds: list[int]) -> list[dict]:
     ]
 
 
-def test_single_encounter_and_batch_of_1000_give_identical_episodes():
-    batch = _batch(SEEDS)
+def _assert_single_equals_batch(seeds: list[int]) -> None:
+    batch = _batch(seeds)
     outcomes = set()
-    for seed, b in zip(SEEDS, batch, strict=True):
+    for seed, b in zip(seeds, batch, strict=True):
         s = _single(seed)
         assert s["outcome"] == b["outcome"], seed
         assert s["steps"] == b["steps"], seed
@@ -89,6 +96,16 @@ def test_single_encounter_and_batch_of_1000_give_identical_episodes():
         assert s["x"] == b["x"], seed
         outcomes.add(s["outcome"])
     assert outcomes >= {"goal", "collision"}  # both kinds of episode were compared
+
+
+def test_single_encounter_and_batch_of_100_give_identical_episodes():
+    """The cheap version of the identity check, in the default run."""
+    _assert_single_equals_batch(list(range(100)))
+
+
+@pytest.mark.slow
+def test_single_encounter_and_batch_of_1000_give_identical_episodes():
+    _assert_single_equals_batch(list(range(1000)))
 
 
 _NO_JIT_SCRIPT = r"""
@@ -158,11 +175,26 @@ def test_core_rejects_bad_shapes():
 
 
 def test_accumulators_path_length_and_min_separation():
+    """Each accumulator equals the same quantity summed (or minimised) over the per-step outputs
+    while the ownship flies."""
     sc = acas_marl.paper()
     core = Core(sc, 1)
     core.reset(sc.sample_encounter(seeding.np_random(4)[0])[None])
+    ret = cost = t_threat = 0.0
+    min_cpa = math.inf
+    steps = 0
     while not core.done.all():
-        core.step(np.zeros((1, 2)))
+        active = core.status[0, 0] == ACTIVE
+        core.step(np.array([[0.4, 0.0]]))  # turning: the episode is not straight flight
+        if active:
+            o = core.O[0, 0]
+            steps += 1
+            ret += o[O_REWARD]
+            cost += o[O_COST]
+            if o[O_V_CLOSING] <= 0.0:
+                min_cpa = min(min_cpa, abs(o[O_D_CPA]))
+            if o[O_V_CLOSING] < 0.0:
+                t_threat += sc.dt
     acc = dict(
         zip(
             ("path", "min_sep", "min_cpa", "t_threat", "cost", "ret", "t_end"),
@@ -170,7 +202,13 @@ def test_accumulators_path_length_and_min_separation():
             strict=True,
         )
     )
+    assert steps > 100
+    assert acc["t_end"] == pytest.approx(steps * sc.dt)
     assert acc["path"] == pytest.approx(40.0 * acc["t_end"])
     assert acc["min_sep"] <= core.O[0, 0, O_D_SEP]
     assert 0.0 < acc["t_threat"] <= acc["t_end"]
-    assert json.dumps(float(acc["ret"]))
+    assert acc["t_threat"] == t_threat
+    assert acc["min_cpa"] == min_cpa < 200.0
+    assert acc["cost"] == cost
+    assert acc["ret"] == pytest.approx(ret, rel=1e-12)
+    assert acc["ret"] != 0.0
