@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import acas_marl
+from acas_marl import pretrained
 from acas_marl.errors import UserError
 from acas_marl.evaluation import (
     SB3Controller,
@@ -88,18 +89,29 @@ def test_batched_equals_one_encounter_baseline_200_seeds() -> None:
     assert {GOAL, COLLISION} <= set(batched.outcome[:, 0].tolist())
 
 
-def test_batched_equals_one_encounter_ppo_200_seeds(ppo_path: Path) -> None:
+def _assert_batched_equals_one_encounter_ppo(ppo_path: Path, n: int) -> None:
     sc = paper()
-    seeds = eval_seeds(1, 200)
+    seeds = eval_seeds(1, n)
     ctrl = policy_controllers(sc, load_policy(ppo_path, sc))
     # a batch smaller than the run exercises the replacement of finished encounters
-    batched = run_batched(sc, seeds, ctrl, batch=64)
+    batched = run_batched(sc, seeds, ctrl, batch=min(64, n // 3))
     reference = run_reference(sc, seeds, ctrl)
     _assert_identical(batched, reference, exact=False)
     assert {GOAL, COLLISION, TIMEOUT} <= set(batched.outcome[:, 0].tolist())
     base = run_batched(sc, seeds, baseline_controllers(sc))
     # the policy steers: its episodes differ from straight flight
     assert np.mean(batched.outcome[:, 0] != base.outcome[:, 0]) > 0.2
+
+
+def test_batched_equals_one_encounter_ppo_40_seeds(ppo_path: Path) -> None:
+    """The cheap version of the identity check, in the default run (all three outcomes occur
+    in the first 20 of these seeds)."""
+    _assert_batched_equals_one_encounter_ppo(ppo_path, 40)
+
+
+@pytest.mark.slow
+def test_batched_equals_one_encounter_ppo_200_seeds(ppo_path: Path) -> None:
+    _assert_batched_equals_one_encounter_ppo(ppo_path, 200)
 
 
 def test_batched_equals_model_predict_path(ppo_path: Path) -> None:
@@ -114,13 +126,9 @@ def test_batched_equals_model_predict_path(ppo_path: Path) -> None:
 
 
 def test_batched_equals_pretrained_one_encounter_200_seeds() -> None:
-    pretrained = pytest.importorskip("acas_marl.pretrained")
-    try:
-        path = Path(pretrained.path())
-    except Exception as exc:  # not shipped yet
-        pytest.skip(f"no pretrained policy: {exc}")
-    if not path.is_file():
-        pytest.skip("no pretrained policy file")
+    """The shipped policy (a missing one is a failure, not a skip)."""
+    path = Path(pretrained.path())
+    assert path.is_file(), path
     sc, _ = training_scenario(path)
     assert sc is not None
     seeds = eval_seeds(2, 200)
@@ -266,6 +274,8 @@ def test_evaluate_cli_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[
 
 
 def test_evaluate_baseline_only(tmp_path: Path) -> None:
+    """--policy baseline: both runs are straight flight on the default seed's encounters, the
+    numbers those of the engine run directly, the CRR 1 (or undefined without an NMAC)."""
     from acas_marl.cli import main
 
     out = tmp_path / "b"
@@ -273,8 +283,18 @@ def test_evaluate_baseline_only(tmp_path: Path) -> None:
                "--no-progress"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["policy"]["outcomes"] == summary["baseline"]["outcomes"]
-    assert summary["crr"] in (1.0, None)
+    sc = paper()
+    direct = run_batched(sc, eval_seeds(0, 50), baseline_controllers(sc))
+    counts = np.bincount(direct.outcome[:, 0], minlength=TIMEOUT + 1)
+    expected = {"goal": int(counts[GOAL]), "collision": int(counts[COLLISION]),
+                "timeout": int(counts[TIMEOUT])}
+    assert (summary["episodes"], summary["seed"]) == (50, 0)
+    nmac = int(direct.nmac.sum())
+    assert nmac > 0  # the paper's encounters flown straight do collide
+    for run in ("policy", "baseline"):
+        assert summary[run]["outcomes"] == expected
+        assert summary[run]["nmac"] == nmac
+    assert summary["crr"] == 1.0
 
 
 def test_scenario_follows_the_policy_record(tmp_path: Path) -> None:
