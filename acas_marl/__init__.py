@@ -14,12 +14,13 @@ import gymnasium as _gymnasium
 from acas_marl.envs.parallel import AcasParallelEnv, EpisodeFinishedError
 from acas_marl.sim.scenario import Scenario, paper
 from acas_marl.sim.scenario_io import load_scenario
-
-__version__ = "0.1.0"
+from acas_marl.version import __version__
 
 if "acas_marl/Acas2D-v0" not in _gymnasium.registry:
-    # the single-agent reduction (acas_marl.envs.single_agent.AcasGymEnv); imported lazily by make()
-    _gymnasium.register(id="acas_marl/Acas2D-v0", entry_point="acas_marl.envs.single_agent:AcasGymEnv")
+    # the single-agent reduction, imported lazily by make()
+    _gymnasium.register(
+        id="acas_marl/Acas2D-v0", entry_point="acas_marl.envs.single_agent:AcasGymEnv"
+    )
 
 __all__ = [
     "AcasParallelEnv",

@@ -5,9 +5,13 @@ The docstrings are the source of truth; a test fails when the file and the code 
 
 from __future__ import annotations
 
+import argparse
 import inspect
 import sys
 from pathlib import Path
+
+from acas_marl.envs.parallel import AcasParallelEnv
+from acas_marl.envs.single_agent import AcasGymEnv
 
 HEADER = (
     "# Environments\n\n"
@@ -15,10 +19,12 @@ HEADER = (
 )
 
 
-def render() -> str:
-    from acas_marl.envs.parallel import AcasParallelEnv
-    from acas_marl.envs.single_agent import AcasGymEnv
+#: Where ``python -m acas_marl.docgen`` writes by default.
+DEFAULT_OUT = Path(__file__).resolve().parent.parent / "docs" / "environment.md"
 
+
+def render() -> str:
+    """The Markdown of docs/environment.md."""
     parts = [HEADER]
     for title, cls in (
         ("`acas_marl.parallel_env` — PettingZoo parallel env (`AcasParallelEnv`)", AcasParallelEnv),
@@ -31,10 +37,16 @@ def render() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    out = Path(args[0]) if args else Path(__file__).resolve().parent.parent / "docs/environment.md"
-    out.write_text(render(), encoding="utf-8")
-    print(f"wrote {out}")
+    parser = argparse.ArgumentParser(
+        prog="python -m acas_marl.docgen",
+        description="Write the environments' reference (docs/environment.md) from their "
+        "docstrings.",
+    )
+    parser.add_argument("out", nargs="?", type=Path, default=DEFAULT_OUT,
+                        help="file to write (default: docs/environment.md of the source tree)")
+    args = parser.parse_args(argv)
+    args.out.write_text(render(), encoding="utf-8")
+    print(f"wrote {args.out}")
     return 0
 
 

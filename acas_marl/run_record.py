@@ -32,9 +32,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from acas_marl import pretrained
 from acas_marl.errors import UserError
 from acas_marl.sim.scenario import Scenario
-from acas_marl.sim.scenario_io import apply_env_kwargs, load_scenario, resolve_scenario
+from acas_marl.sim.scenario_io import (
+    apply_env_kwargs,
+    load_scenario,
+    resolve_scenario,
+    save_scenario,
+)
+from acas_marl.version import __version__
 
 CONFIG = "config.json"
 STATE = "state.json"
@@ -81,7 +88,6 @@ def package_versions() -> dict[str, str]:
     """Versions of Python and of the packages a result depends on."""
     from importlib.metadata import PackageNotFoundError, version
 
-    from acas_marl import __version__
 
     out = {"python": platform.python_version(), "acas_marl": __version__}
     for dist in ("stable-baselines3", "torch", "gymnasium", "pettingzoo", "numpy", "numba"):
@@ -143,7 +149,6 @@ class RunDirectory:
 
     def save_scenario(self, sc: Scenario) -> Path:
         """Write the exact scenario of the run (``scenario.yaml``)."""
-        from acas_marl.sim.scenario_io import save_scenario
 
         return save_scenario(sc, self.file(SCENARIO))
 
@@ -245,7 +250,6 @@ def resolve_policy(arg: str) -> PolicyRecord:
     if arg == "baseline":
         return PolicyRecord("baseline", "baseline")
     if arg == "pretrained" or arg.startswith("pretrained:"):
-        from acas_marl import pretrained
 
         name = arg.partition(":")[2] or "paper"
         p = pretrained.path(name)

@@ -266,12 +266,16 @@ def study_figures(results: Mapping[str, Any], tracks: Mapping[str, Any], folder:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m acas_marl.evaluation.multi_agent --a RUN --b RUN --c RUN``: the study of
+    """``python experiments/cooperative_study.py --a RUN --b RUN --c RUN``: the study of
     docs/cooperative.md."""
     import torch
 
     torch.set_num_threads(1)
-    parser = argparse.ArgumentParser(prog="python -m acas_marl.evaluation.multi_agent", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python experiments/cooperative_study.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     for k, label in REGIMES.items():
         parser.add_argument(
             f"--{k}", type=Path, default=None, metavar="RUN_DIR", help=f"training run of {label}"

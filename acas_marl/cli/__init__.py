@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from acas_marl.errors import UserError
+from acas_marl.version import __version__
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -33,7 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
         prog="acas-marl",
         description="Learned airborne collision avoidance in the ACAS 2D airspace.",
     )
-    from acas_marl import __version__
 
     parser.add_argument("--version", action="version", version=f"acas_marl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

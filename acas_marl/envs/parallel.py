@@ -12,6 +12,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from acas_marl.envs.info import InfoBuilder
+from acas_marl.envs.rendering import Renderer
 from acas_marl.sim.core import (
     ACTIVE,
     O_REWARD,
@@ -45,9 +46,9 @@ class AcasParallelEnv(ParallelEnv):
     degrees counter-clockwise from East.
 
     Every aircraft of the scenario is an agent. Scripted aircraft (the paper's straight-flying
-    traffic) are agents too; :class:`acas_marl.envs.wrappers.ScriptedAgents` flies them and leaves the
-    learning ones. All physics, rewards and observations come from :class:`acas_marl.sim.core.Core`,
-    the same compiled code the batched engines use.
+    traffic) are agents too; :class:`acas_marl.envs.wrappers.ScriptedAgents` flies them and
+    leaves the learning ones. All physics, rewards and observations come from
+    :class:`acas_marl.sim.core.Core`, the same compiled code the batched engines use.
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: the commanded lateral acceleration as a fraction of the
@@ -274,7 +275,6 @@ class AcasParallelEnv(ParallelEnv):
             )
             return None
         if self._renderer is None:
-            from acas_marl.envs.rendering import Renderer
 
             self._renderer = Renderer(self.scenario, self.render_mode)
         return self._renderer.draw(self.core, self._trails, self.possible_agents)

@@ -21,11 +21,9 @@ class Renderer:
     """
 
     def __init__(self, scenario: Scenario, mode: str, width_px: int = 640) -> None:
-        try:
-            import matplotlib
-            from matplotlib.figure import Figure
-        except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
-            raise ImportError("rendering needs matplotlib: pip install matplotlib") from exc
+        import matplotlib
+        from matplotlib.figure import Figure
+
         self.scenario = scenario
         self.mode = mode
         a = scenario.airspace

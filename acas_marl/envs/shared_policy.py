@@ -4,7 +4,7 @@ Every learning aircraft of every copy of the env is one slot of the ``VecEnv``, 
 policy is trained on the experience of all of them (parameter sharing). The stack is the
 standard one::
 
-    ScriptedAgents(acas_marl.parallel_env(scenario))   scripted aircraft out
+    ScriptedAgents(AcasParallelEnv(scenario))   scripted aircraft out
     -> SharedPolicyAgents                               one space for all, the finish step marked
     -> pettingzoo.utils.wrappers.BlackDeathParallelV4   finished aircraft stay as zero slots
     -> supersuit.pettingzoo_env_to_vec_env_v1           one slot per aircraft
@@ -19,8 +19,9 @@ SuperSuit path alone is wrong in four ways, each handled here and tested in
    allow, so a black-death wrapper is needed. SuperSuit's ``black_death_v3`` decides the end of
    the episode with ``(terminations & truncations).all()``: an AND where an OR is meant, so the
    episode never ends on the step the last aircraft finishes; it then steps the finished env
-   once more (``AcasParallelEnv`` raises :class:`acas_marl.envs.parallel.EpisodeFinishedError`; an env
-   that accepts an empty step gets its done flags one step late). PettingZoo 1.28's
+   once more (``AcasParallelEnv`` raises
+   :class:`acas_marl.envs.parallel.EpisodeFinishedError`; an env that accepts an empty step
+   gets its done flags one step late). PettingZoo 1.28's
    ``BlackDeathParallelV4`` ends the episode on the right step, with each aircraft's own
    termination/truncation, but only when the *whole* episode ends: an aircraft that finished
    earlier gets its done flag on the last step. :class:`SharedPolicyVecEnv` reports each
@@ -53,18 +54,12 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.wrappers import BaseParallelWrapper
-
-try:
-    from pettingzoo.utils.wrappers import BlackDeathParallelV4
-except ImportError as exc:  # pragma: no cover - older PettingZoo
-    raise ImportError(
-        "acas_marl.envs.shared_policy needs PettingZoo's BlackDeathParallelV4 (pettingzoo 1.28 has it; "
-        "`pip install 'pettingzoo>=1.28'`)"
-    ) from exc
+from pettingzoo.utils.wrappers import BaseParallelWrapper, BlackDeathParallelV4
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
+from acas_marl.envs.parallel import AcasParallelEnv
+from acas_marl.envs.wrappers import ScriptedAgents
 from acas_marl.errors import UserError
 from acas_marl.sim.policies import Policy
 from acas_marl.sim.scenario import Scenario
@@ -278,13 +273,11 @@ def make_marl_vec_env(
     Raises:
         UserError: the scenario has no learning aircraft, or ``n_copies < 1``.
     """
-    import acas_marl
-    from acas_marl.envs.wrappers import ScriptedAgents
 
     sc = resolve_scenario(scenario)
     if not sc.learning_agents:
         raise UserError(f"scenario {sc.name!r} has no learning aircraft (control: learn)")
-    env = ScriptedAgents(acas_marl.parallel_env(sc), policies)
+    env = ScriptedAgents(AcasParallelEnv(sc), policies)
     return shared_policy_vec_env(env, n_copies, seed)
 
 
@@ -301,11 +294,9 @@ class JointEvalEnv:
     """
 
     def __init__(self, scenario: Scenario | str | None) -> None:
-        import acas_marl
-        from acas_marl.envs.wrappers import ScriptedAgents
 
         self.scenario = resolve_scenario(scenario)
-        self.env = ScriptedAgents(acas_marl.parallel_env(self.scenario))
+        self.env = ScriptedAgents(AcasParallelEnv(self.scenario))
         self.agents = list(self.env.possible_agents)
         if not self.agents:
             raise UserError(f"scenario {self.scenario.name!r} has no learning aircraft")

@@ -49,8 +49,9 @@ class BatchedVecEnv(VecEnv):
 
     ## Description
     A Stable-Baselines3 vector env of the single-agent problem of
-    :class:`acas_marl.envs.single_agent.AcasGymEnv` (one learning aircraft, every other aircraft flown by
-    its scenario policy; other learning aircraft fly straight, as in ``AcasGymEnv``) whose
+    :class:`acas_marl.envs.single_agent.AcasGymEnv` (one learning aircraft, every other
+    aircraft flown by its scenario policy; other learning aircraft fly straight, as in
+    ``AcasGymEnv``) whose
     ``n_envs`` encounters live in one :class:`acas_marl.sim.core.Core`. Spaces, rewards,
     observations, episode ends and encounter draws are those of ``AcasGymEnv``:
     ``BatchedVecEnv(sc, n, seed=s)`` gives the same observations, rewards and dones, step for

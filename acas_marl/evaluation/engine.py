@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from acas_marl.envs.parallel import AcasParallelEnv
+from acas_marl.envs.wrappers import ScriptedAgents
 from acas_marl.evaluation.controllers import Controller, SB3Controller
 from acas_marl.sim.core import (
     A_PATH,
@@ -114,7 +116,7 @@ class EpisodeResults:
         return np.any(self.outcome == COLLISION, axis=1)
 
 
-def _normalise_controllers(
+def all_controllers(
     scenario: Scenario, controllers: Mapping[int, Controller]
 ) -> dict[int, Controller]:
     """Every aircraft's controller: the given ones, the scenario's scripted policy otherwise."""
@@ -187,7 +189,7 @@ def run_batched(
     t0 = time.perf_counter()
     seeds = np.asarray(seeds, dtype=np.int64)
     n = int(seeds.shape[0])
-    ctrl = _normalise_controllers(scenario, controllers)
+    ctrl = all_controllers(scenario, controllers)
     N = len(scenario.aircraft)
     n_acc = A_T_END + 1 - A_PATH
     outcome = np.zeros((n, N), dtype=np.int8)
@@ -294,20 +296,19 @@ def run_reference(
     """The same episodes, one at a time, through ``acas_marl.parallel_env`` + ``ScriptedAgents``.
 
     Scripted :class:`acas_marl.sim.policies.Policy` controllers are flown by
-    :class:`acas_marl.envs.wrappers.ScriptedAgents`; any other controller (an :class:`SB3Controller`)
-    is called once per step on the agent's observation from the env (a batch of one), or, with
+    :class:`acas_marl.envs.wrappers.ScriptedAgents`; any other controller (an
+    :class:`SB3Controller`) is called once per step on the agent's observation from the env
+    (a batch of one), or, with
     ``use_predict``, through ``model.predict(obs, deterministic=True)`` as a user would (about
     five times slower). Outcomes and episode lengths come from the env's infos and its step
     count; the accumulators from the env's own one-encounter core. Slow: for tests and
     benchmarks.
     """
-    from acas_marl.envs.parallel import AcasParallelEnv
-    from acas_marl.envs.wrappers import ScriptedAgents
 
     t0 = time.perf_counter()
     seeds = np.asarray(seeds, dtype=np.int64)
     n = int(seeds.shape[0])
-    ctrl = _normalise_controllers(scenario, controllers)
+    ctrl = all_controllers(scenario, controllers)
     base = AcasParallelEnv(scenario)
     names = base.possible_agents
     scripted = {names[i]: c for i, c in ctrl.items() if isinstance(c, Policy)}

@@ -1,4 +1,4 @@
-"""Evaluation of every aircraft, and the study of who should manoeuvre (docs/cooperative.md).
+"""Evaluation of every aircraft of a multi-aircraft scenario.
 
 :func:`per_aircraft_summary` turns two runs of :func:`acas_marl.evaluation.run_batched` on the
 same encounters (a policy and the both-straight baseline) into the multi-agent report:
@@ -12,11 +12,8 @@ same encounters (a policy and the both-straight baseline) into the multi-agent r
   manoeuvred: the total heading change and the mean lateral acceleration ``|a_lat|``, from the
   recorded tracks (``record`` episodes at ``record_stride``), as ``V * |dpsi| / t_flight``.
 
-:func:`study` runs the three regimes of docs/cooperative.md on the same encounters and writes
-the tables and figures: ``python -m acas_marl.evaluation.multi_agent --help``. The encounters are flown with
-the ``dt``, ``t_episode`` and observation settings the runs were trained with (a run trained
-with ``--hyperparams replication`` decides every 0.1 s with sin/cos headings), the
-both-straight baseline included (:func:`evaluation_scenario`).
+The study of who should manoeuvre (docs/cooperative.md) that uses it is a script outside the
+package: ``experiments/cooperative_study.py``.
 """
 
 from __future__ import annotations
@@ -27,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from acas_marl.sim.core import COLLISION, GOAL, TIMEOUT
+from acas_marl.evaluation.engine import TRAJECTORY_FIELDS, encounters
+from acas_marl.evaluation.stats import clopper_pearson, rate_ratio_interval
+from acas_marl.sim.core import ACCUMULATOR_FIELDS, COLLISION, GOAL, TIMEOUT
 from acas_marl.sim.scenario import G0, Scenario
 
 
@@ -46,7 +45,6 @@ def straight_distance(scenario: Scenario, init: np.ndarray) -> np.ndarray:
 def heading_change(res: Any) -> np.ndarray:
     """Total heading change (deg) of each recorded episode and aircraft, shape (K, N), from
     ``res.trajectories`` (NaN where nothing was recorded)."""
-    from acas_marl.evaluation.engine import TRAJECTORY_FIELDS
 
     traj = res.trajectories
     if traj is None:
@@ -59,7 +57,6 @@ def heading_change(res: Any) -> np.ndarray:
 def max_offset(res: Any) -> np.ndarray:
     """Largest distance (m) of each recorded episode's aircraft from the straight line along its
     initial heading (where it would have flown without manoeuvring), shape (K, N)."""
-    from acas_marl.evaluation.engine import TRAJECTORY_FIELDS
 
     traj = res.trajectories
     if traj is None:
@@ -78,7 +75,6 @@ def _mean(x: np.ndarray) -> float | None:
 
 
 def _ci(k: int, n: int) -> list[float] | None:
-    from acas_marl.evaluation.stats import clopper_pearson
 
     return list(clopper_pearson(k, n)) if n > 0 else None
 
@@ -92,8 +88,6 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
     Returns:
         A JSON-serialisable mapping (see the module docstring).
     """
-    from acas_marl.evaluation.engine import encounters
-    from acas_marl.evaluation.stats import rate_ratio_interval
 
     sc: Scenario = policy.scenario
     if not np.array_equal(policy.seeds, baseline.seeds):
@@ -169,7 +163,6 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
 
 
 def _acc(name: str) -> int:
-    from acas_marl.sim.core import ACCUMULATOR_FIELDS
 
     return ACCUMULATOR_FIELDS.index(name)
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from acas_marl.evaluation.engine import EpisodeResults, d_safe, primary_aircraft
+from acas_marl.evaluation.stats import clopper_pearson, mcnemar_exact, rate_ratio_interval
 from acas_marl.sim.core import (
     GOAL,
 )
@@ -37,7 +38,6 @@ def _describe(values: np.ndarray) -> dict[str, float | int | None]:
 
 def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict[str, Any]:
     """The numbers of one run (one policy): outcomes, P(NMAC), loss of separation, metrics."""
-    from acas_marl.evaluation.stats import clopper_pearson
 
     sc = res.scenario
     i = primary_aircraft(sc)
@@ -87,7 +87,6 @@ def compare(
     policy: EpisodeResults, baseline: EpisodeResults, alpha: float = 0.05
 ) -> dict[str, Any]:
     """CRR = P(NMAC | policy) / P(NMAC | baseline) with its interval, and the paired counts."""
-    from acas_marl.evaluation.stats import mcnemar_exact, rate_ratio_interval
 
     if not np.array_equal(policy.seeds, baseline.seeds):
         raise ValueError("policy and baseline must be evaluated on the same seeds")

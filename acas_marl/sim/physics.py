@@ -93,13 +93,6 @@ def heading_error_deg(psi_deg: float, phi_deg: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def signed_heading_error_deg(psi_deg: float, phi_deg: float) -> float:
-    """φ - ψ wrapped to (-180, 180]: positive when the bearing lies counter-clockwise."""
-    d = (phi_deg - psi_deg) % 360.0
-    return d - 360.0 if d > 180.0 else d
-
-
-@njit(cache=True, error_model="numpy")
 def goal_geometry(
     x: float, y: float, x0: float, y0: float, xg: float, yg: float
 ) -> tuple[float, float, float]:

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from acas_marl.errors import UserError
 from acas_marl.sim.scenario import AircraftSpec, Scenario
 
 
@@ -114,7 +115,6 @@ def single_learner_policies(
     Returns:
         (the learning aircraft's name, ``{other aircraft: Policy}``).
     """
-    from acas_marl.errors import UserError
 
     sc = scenario
     learners = sc.learning_agents

@@ -311,7 +311,9 @@ def apply_env_kwargs(sc: Scenario, env_kwargs: Any, where: str = "env_kwargs") -
             fields = {f.name for f in dataclasses.fields(current)}
             bad = sorted(set(value) - fields)
             if bad:
-                raise ScenarioError(f"{where}.{key}: unknown field(s) {bad}; valid: {sorted(fields)}")
+                raise ScenarioError(
+                    f"{where}.{key}: unknown field(s) {bad}; valid: {sorted(fields)}"
+                )
             overrides[key] = dataclasses.replace(current, **value)
         else:
             overrides[key] = value

@@ -4,11 +4,11 @@ reward normalisation)."""
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 from typing import Any
 
+from acas_marl.envs.shared_policy import make_marl_vec_env
 from acas_marl.envs.single_agent import AcasGymEnv
+from acas_marl.envs.vec_env import BatchedVecEnv
 from acas_marl.errors import UserError
 from acas_marl.sim.scenario import Scenario
 
@@ -61,24 +61,16 @@ def _make_vec(sc: Scenario, n_envs: int, vec: str) -> Any:
     """``n_envs`` single-agent envs (SB3 Monitor-wrapped for episode
     statistics) in a DummyVecEnv, or acas_marl's batched VecEnv. A scenario with several
     learning aircraft trains one shared policy for all of them: ``n_envs`` copies of its
-    parallel env, one slot per learning aircraft (:func:`acas_marl.envs.shared_policy.make_marl_vec_env`)."""
+    parallel env, one slot per learning aircraft
+    (:func:`acas_marl.envs.shared_policy.make_marl_vec_env`)."""
     if len(sc.learning_agents) > 1:
         if vec == "batched":
             raise UserError(f"--vec batched trains one learning aircraft; scenario {sc.name!r} "
                             f"has {len(sc.learning_agents)}: use --vec dummy")
-        from acas_marl.envs.shared_policy import make_marl_vec_env
 
         return make_marl_vec_env(sc, n_copies=n_envs)
     if vec == "batched":
-        if importlib.util.find_spec("acas_marl.envs.vec_env") is None:
-            raise UserError("--vec batched needs acas_marl.envs.vec_env, which this installation "
-                            "lacks; use --vec dummy")
-        module = importlib.import_module("acas_marl.envs.vec_env")
-        cls = getattr(module, "BatchedVecEnv", None)
-        if cls is None:
-            raise UserError("--vec batched: acas_marl.envs.vec_env has no BatchedVecEnv")
-
-        return cls(sc, n_envs=n_envs)  # it writes Monitor-style episode infos itself
+        return BatchedVecEnv(sc, n_envs=n_envs)  # it writes Monitor-style episode infos itself
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 

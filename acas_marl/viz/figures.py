@@ -27,7 +27,9 @@ from typing import Any
 import numpy as np
 
 from acas_marl.errors import UserError
+from acas_marl.evaluation.engine import d_safe, primary_aircraft
 from acas_marl.run_record import SCENARIO, RunDirectory, scenario_for
+from acas_marl.sim.core import r_d_cpa, r_d_dev, r_d_goal, r_phi_goal
 from acas_marl.sim.outcome import FINAL, Outcome
 
 _OUTCOME_COLOURS = {"goal": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
@@ -241,7 +243,6 @@ def plot_training(evals: Path, path: Path, dpi: int) -> Path:
 
 def plot_reward_components(scenario: Any, path: Path, dpi: int) -> Path:
     """Figs. 4-5: R_phi_goal, R_d_cpa, R_d_dev and R_d_goal (eqs. 27-30 as intended)."""
-    from acas_marl.sim.core import r_d_cpa, r_d_dev, r_d_goal, r_phi_goal
 
     r = scenario.reward
     ac = next((a for a in scenario.aircraft if a.goal is not None), scenario.aircraft[0])
@@ -330,7 +331,6 @@ def make_plots(directory: Path, out: Path, scenario_arg: str | None = None,
         episodes = read_episodes(episodes_csv)
         if not episodes:
             raise UserError(f"{episodes_csv} has no episodes")
-        from acas_marl.evaluation.engine import d_safe, primary_aircraft
 
         i0 = primary_aircraft(scenario)
         ds = d_safe(scenario, i0)

@@ -12,18 +12,19 @@ from typing import Any
 
 import numpy as np
 
+from acas_marl.envs.parallel import AcasParallelEnv
+from acas_marl.envs.rendering import Renderer
+from acas_marl.envs.wrappers import ScriptedAgents
+from acas_marl.evaluation.engine import all_controllers
+from acas_marl.sim.policies import Policy
+
 
 def render_encounter(
     scenario: Any, controllers: dict[int, Any], seed: int, frame_every: int = 5, width: int = 640
 ) -> tuple[list[np.ndarray], dict[str, str | None]]:
     """Frames (RGB arrays) of the encounter reset with ``seed`` and each aircraft's outcome."""
-    from acas_marl.envs.parallel import AcasParallelEnv
-    from acas_marl.envs.rendering import Renderer
-    from acas_marl.envs.wrappers import ScriptedAgents
-    from acas_marl.evaluation.engine import _normalise_controllers
-    from acas_marl.sim.policies import Policy
 
-    ctrl = _normalise_controllers(scenario, controllers)
+    ctrl = all_controllers(scenario, controllers)
     base = AcasParallelEnv(scenario, render_mode="rgb_array")
     base._renderer = Renderer(base.scenario, "rgb_array", width_px=width)
     names = base.possible_agents
