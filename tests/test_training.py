@@ -7,6 +7,7 @@ import argparse
 import csv
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from acas_marl.cli import main
 from acas_marl.cli import train as train_cli
 from acas_marl.envs.single_agent import ENV_ID
 from acas_marl.errors import UserError
@@ -36,19 +38,15 @@ def _train(argv: list[str]) -> int:
     return trainer.run(_parse(argv))
 
 
-def _cli(argv: list[str], **kw: object) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "acas_marl.cli", *argv], capture_output=True,
-                          text=True, timeout=300, **kw)  # type: ignore[call-overload]
-
-
-def test_cli_smoke_run_directory(tmp_path: Path) -> None:
+def test_cli_smoke_run_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "run"
-    proc = _cli(["train", *TINY, "--seed", "3", "--out", str(out)])
-    assert proc.returncode == 0, proc.stderr
+    argv = ["train", *TINY, "--seed", "3", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", ["acas-marl", *argv])  # as the console script sets it
+    assert main(argv) == 0
     config = json.loads((out / "config.json").read_text())
     assert config["seed"] == 3 and config["steps"] == 512 and config["n_envs"] == 1
     assert config["scenario"] == "paper" and config["env_id"] == ENV_ID
-    assert "train" in config["command"] and "--seed 3" in config["command"]
+    assert config["command"] == shlex.join(["acas-marl", *argv])
     for pkg in ("python", "acas_marl", "stable-baselines3", "torch", "gymnasium", "pettingzoo",
                 "numpy"):
         assert config["versions"][pkg]
@@ -94,10 +92,11 @@ def test_bad_options_are_user_errors(tmp_path: Path, argv: list[str], message: s
         _train([*TINY, *argv, "--out", str(tmp_path / "r")])
 
 
-def test_bad_option_exits_2(tmp_path: Path) -> None:
-    proc = _cli(["train", "--steps", "-5", "--out", str(tmp_path / "r")])
-    assert proc.returncode == 2
-    assert "--steps" in proc.stderr and "Traceback" not in proc.stderr
+def test_bad_option_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "--steps", "-5", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("acas-marl train: error: ") and "--steps" in err[0]
+    assert not (tmp_path / "r").exists()
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -185,7 +184,6 @@ def test_resume_keeps_timestep_count(tmp_path: Path) -> None:
 
 
 def test_batched_vec_env(tmp_path: Path) -> None:
-    pytest.importorskip("acas_marl.envs.vec_env")
     out = tmp_path / "run"
     assert _train([*TINY, "--n-envs", "4", "--vec", "batched", "--out", str(out)]) == 0
     rows = list(csv.DictReader((out / "evaluations.csv").open()))
