@@ -510,75 +510,39 @@ def test_per_aircraft_summary_hand_checked() -> None:
     assert s3["p_nmac_ci95"][0] <= s3["p_nmac"] <= s3["p_nmac_ci95"][1]
 
 
-def test_cli_train_and_evaluate_cooperative_pair(tmp_path: Path) -> None:
+def test_cli_train_and_evaluate_cooperative_pair(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import json
-    import subprocess
-    import sys
+
+    from acas_marl.cli import main
 
     hp = tmp_path / "tiny.yaml"
     hp.write_text("n_steps: 64\nbatch_size: 64\nn_epochs: 1\n")
     run = tmp_path / "run"
-    train = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "acas_marl.cli",
-            "train",
-            "--scenario",
-            "cooperative_pair",
-            "--steps",
-            "256",
-            "--eval-freq",
-            "128",
-            "--eval-episodes",
-            "1",
-            "--checkpoint-freq",
-            "256",
-            "--no-progress",
-            "--hyperparams",
-            str(hp),
-            "--seed",
-            "1",
-            "--out",
-            str(run),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert train.returncode == 0, train.stderr
+    assert main(["train", "--scenario", "cooperative_pair", "--steps", "256", "--eval-freq", "128",
+                 "--eval-episodes", "1", "--checkpoint-freq", "256", "--no-progress",
+                 "--hyperparams", str(hp), "--seed", "1", "--out", str(run)]) == 0
     config = json.loads((run / "config.json").read_text())
     assert config["scenario"] == "cooperative_pair"
     rows = (run / "evaluations.csv").read_text().splitlines()
     assert len(rows) == 3  # header + 2 evaluations of the joint policy
     out = tmp_path / "eval"
-    ev = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "acas_marl.cli",
-            "evaluate",
-            "--policy",
-            str(run),
-            "--episodes",
-            "20",
-            "--trajectories",
-            "20",
-            "--out",
-            str(out),
-            "--no-progress",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert ev.returncode == 0, ev.stderr
-    assert "every aircraft (20 encounters)" in ev.stdout
+    capsys.readouterr()
+    assert main(["evaluate", "--policy", str(run), "--episodes", "20", "--trajectories", "20",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert "every aircraft (20 encounters)" in capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
     per = summary["per_aircraft"]
     assert set(per["aircraft"]) == {"ownship_0", "ownship_1"}
     assert per["episodes"] == 20 and 0.0 <= per["p_nmac"] <= 1.0
-    assert per["baseline_p_nmac"] == summary["baseline"]["p_nmac"]
+    # the baseline of the per-aircraft table is straight flight on the same encounters
+    from acas_marl.evaluation import baseline_controllers, run_batched
+    from acas_marl.seeding import eval_seeds
+
+    pair = acas_marl.load_scenario("cooperative_pair")
+    straight = run_batched(pair, eval_seeds(0, 20), baseline_controllers(pair))
+    assert per["baseline_p_nmac"] == summary["baseline"]["p_nmac"] == straight.nmac.mean()
     # every aircraft's outcome is counted
     for a in per["aircraft"].values():
         assert sum(a["outcomes"].values()) == 20
@@ -599,31 +563,16 @@ def test_cli_train_and_evaluate_cooperative_pair(tmp_path: Path) -> None:
     ]
 
 
-def test_cli_train_rejects_batched_with_several_learners(tmp_path: Path) -> None:
-    import subprocess
-    import sys
+def test_cli_train_rejects_batched_with_several_learners(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from acas_marl.cli import main
 
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "acas_marl.cli",
-            "train",
-            "--scenario",
-            "cooperative_pair",
-            "--vec",
-            "batched",
-            "--steps",
-            "64",
-            "--out",
-            str(tmp_path / "r"),
-            "--no-progress",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 2 and "--vec batched" in proc.stderr
+    assert main(["train", "--scenario", "cooperative_pair", "--vec", "batched", "--steps", "64",
+                 "--out", str(tmp_path / "r"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("acas-marl train: error: ")
+    assert "--vec batched" in err[0]
 
 
 def test_k1_observation_is_the_papers_vector() -> None:
