@@ -116,14 +116,28 @@ class SB3Controller:
         return np.asarray(action, dtype=np.float64)
 
 
-def load_policy(path: str | Path, scenario: Scenario | None = None) -> SB3Controller:
-    """Load an SB3 model zip (PPO, A2C, SAC, TD3) as a batched controller.
+def load_policy(path: str | Path, scenario: Scenario | None = None,
+                trust: bool = False) -> SB3Controller:
+    """Load an SB3 model zip as a batched controller.
+
+    By default the file is read by :func:`acas_marl.policy_file.load_safe`, which never
+    unpickles: PPO and A2C ``MlpPolicy`` models load, anything else is refused. With
+    ``trust=True`` SB3's own ``load`` of the algorithm the file names is used (PPO, A2C, SAC,
+    TD3, DQN): it unpickles the file's objects, which can run code, so only for files you trust.
+
+    Args:
+        path: the ``.zip`` (the suffix may be left out).
+        scenario: when given, the policy's observations must fit it; its observation space is
+            also what the policy is built for when the file's own record cannot be read.
+        trust: load with SB3's ``load`` (cloudpickle) instead of the safe loader.
 
     Raises:
-        UserError: the file does not exist, is not an SB3 model, or its observation space does
-            not fit ``scenario``'s observation (for example the other heading encoding).
+        UserError: the file does not exist, is not a loadable model, or its observation space
+            does not fit ``scenario``'s observation (for example the other heading encoding).
     """
     import torch
+
+    from acas_marl.policy_file import describe, load_safe, load_trusted
 
     torch.set_num_threads(1)
     p = Path(path)
@@ -132,27 +146,14 @@ def load_policy(path: str | Path, scenario: Scenario | None = None) -> SB3Contro
     if not p.is_file():
         raise UserError(f"policy file {str(path)!r} does not exist (give an SB3 .zip, "
                         "'pretrained' or 'baseline')")
-    import warnings
-
-    from stable_baselines3 import A2C, PPO, SAC, TD3
-
-    model = None
-    errors: list[str] = []
-    for algo in (PPO, A2C, SAC, TD3):
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                model = algo.load(str(p), device="cpu")
-            break
-        except Exception as exc:
-            msg = f"{type(exc).__name__}: {exc}"[:160]
-            if msg not in errors:
-                errors.append(msg)
-    if model is None:
-        raise UserError(
-            f"policy file {str(p)!r} is not a loadable Stable-Baselines3 model (tried PPO, A2C, "
-            "SAC, TD3: " + "; ".join(errors) + ")"
-        )
+    model: Any
+    if trust:
+        model = load_trusted(p)
+    else:
+        fallback = None
+        if scenario is not None and describe(p).observation_space is None:
+            fallback = _observation_space(scenario)
+        model = load_safe(p, observation_space=fallback)
     ctrl = SB3Controller(model, name=str(path))
     shape = getattr(model.action_space, "shape", None)
     if shape not in ((1,), ()):
@@ -169,3 +170,15 @@ def load_policy(path: str | Path, scenario: Scenario | None = None) -> SB3Contro
             )
     return ctrl
 
+
+def _observation_space(scenario: Scenario) -> Any:
+    """The observation ``Box`` of ``scenario``'s first learning aircraft (what the policy of
+    a run on it was built for)."""
+    from gymnasium import spaces
+
+    from acas_marl.sim.observation import observation_bounds
+
+    learners = scenario.learning_agents
+    index = scenario.index(learners[0]) if learners else 0
+    low, high = observation_bounds(scenario, index)
+    return spaces.Box(low, high, dtype=np.float32)
