@@ -3,16 +3,20 @@ found and what was expected; the CLI prints that message and exits with status 2
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
+from acas_marl.cli import main
 from acas_marl.errors import ScenarioError, UserError
 from acas_marl.sim.scenario import Uniform, paper
-from acas_marl.sim.scenario_io import load_scenario, load_scenario_text, validate_scenario
+from acas_marl.sim.scenario_io import (
+    list_scenarios,
+    load_scenario,
+    load_scenario_text,
+    validate_scenario,
+)
 
 #: A valid scenario; each case below breaks one thing in it (line numbers refer to this text).
 BASE = """\
@@ -366,40 +370,30 @@ def test_validate_python_scenario() -> None:
         validate_scenario(bad, source="mine")
 
 
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "acas_marl.cli", "scenario", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=120,
-    )
-
-
-def test_cli_validate_exit_status(tmp_path: Path) -> None:
+def test_cli_validate_exit_status(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     case = next(c for c in CASES if c[0] == "range_min_gt_max")
     broken = tmp_path / "broken.yaml"
     broken.write_text(_text(case))
     good = tmp_path / "good.yaml"
     good.write_text(BASE)
-    proc = _cli("validate", str(good), str(broken), cwd=tmp_path)
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert lines == [f"acas-marl scenario: error: {case[3].format(file=broken)}"]
-    assert proc.stdout.startswith(f"{good}: ok: scenario 'base', 2 aircraft")
+    assert main(["scenario", "validate", str(good), str(broken)]) == 2
+    out, err = capsys.readouterr()
+    assert err.strip().splitlines() == [
+        f"acas-marl scenario: error: {case[3].format(file=broken)}"]
+    assert out.startswith(f"{good}: ok: scenario 'base', 2 aircraft")
 
-    proc = _cli("validate", str(tmp_path / "missing.yaml"), cwd=tmp_path)
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
+    missing = tmp_path / "missing.yaml"
+    assert main(["scenario", "validate", str(missing)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"acas-marl scenario: error: {missing}: scenario file not found; expected a YAML file"]
+
+    assert main(["scenario", "validate", str(good)]) == 0
+    assert capsys.readouterr().err == ""
 
 
-def test_cli_list_and_show(tmp_path: Path) -> None:
-    proc = _cli("list", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    names = [line.split()[0] for line in proc.stdout.splitlines()]
-    assert "paper" in names and "head_on" in names
-    proc = _cli("show", "head_on", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert load_scenario_text(proc.stdout) == load_scenario("head_on")
+def test_cli_list_and_show(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenario", "list"]) == 0
+    names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    assert names == list_scenarios()
+    assert main(["scenario", "show", "head_on"]) == 0
+    assert load_scenario_text(capsys.readouterr().out) == load_scenario("head_on")
