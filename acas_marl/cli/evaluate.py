@@ -52,6 +52,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--worst", type=int, default=10,
                         help="worst encounters listed in summary.json (default 10)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--trust-policy", action="store_true",
+                        help="load the policy with SB3's own loader, which unpickles the file "
+                             "and so runs any code it carries: only for files you trust "
+                             "(default: the safe loader, PPO/A2C MlpPolicy zips; "
+                             "docs/security.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         policy_name = "baseline"
     else:
         assert ppath is not None
-        ctrl = load_policy(ppath, sc)
+        ctrl = load_policy(ppath, sc, trust=args.trust_policy)
         policy_name = "pretrained" if kind == "pretrained" else str(ppath)
         runs["policy"] = policy_controllers(sc, ctrl)
     runs["baseline"] = baseline_controllers(sc)

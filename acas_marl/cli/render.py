@@ -33,6 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=20.0,
                         help="GIF frames per second (default 20: real time with the defaults)")
     parser.add_argument("--width", type=int, default=640, help="frame width in pixels")
+    parser.add_argument("--trust-policy", action="store_true",
+                        help="load the policy with SB3's own loader, which unpickles the file "
+                             "and so runs any code it carries: only for files you trust "
+                             "(default: the safe loader, PPO/A2C MlpPolicy zips; "
+                             "docs/security.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     if policy.path is None:
         ctrls = baseline_controllers(sc)
     else:
-        ctrls = policy_controllers(sc, load_policy(policy.path, sc))
+        ctrls = policy_controllers(sc, load_policy(policy.path, sc, trust=args.trust_policy))
     out = Path(args.out)
     if out.suffix.lower() != ".gif":
         raise UserError(f"--out {args.out}: the file name must end in .gif")

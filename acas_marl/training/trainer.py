@@ -202,7 +202,7 @@ def _command_line() -> str:
 
 
 def _resume(args: argparse.Namespace) -> int:
-    from stable_baselines3 import PPO
+    from acas_marl.policy_file import load_checkpoint
 
     run_dir: Path = args.resume
     for opt in ("scenario", "hyperparams", "n_envs", "seed", "heading_encoding", "vec", "timeout",
@@ -230,7 +230,7 @@ def _resume(args: argparse.Namespace) -> int:
     env = make_train_env(sc, config["n_envs"], config["vec"],
                          config.get("timeout", "bootstrap"), config.get("normalize_reward", False),
                          float(config["hyperparams"].get("gamma", 0.99)))
-    model = PPO.load(ckpt, env=env, device="cpu")
+    model = load_checkpoint(ckpt, env, config, run_dir)  # no unpickling: docs/security.md
     done = int(model.num_timesteps)
     if done >= steps:
         print(f"{run_dir}: already trained for {done} >= {steps} steps", file=sys.stderr)
