@@ -7,6 +7,7 @@ come from the env's ``rgb_array`` renderer; pillow writes the GIF.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,13 +21,32 @@ from acas_marl.sim.policies import Policy
 
 
 def render_encounter(
-    scenario: Any, controllers: dict[int, Any], seed: int, frame_every: int = 5, width: int = 640
+    scenario: Any,
+    controllers: dict[int, Any],
+    seed: int,
+    frame_every: int = 5,
+    width: int = 640,
+    title: str | None = None,
+    progress: bool = False,
 ) -> tuple[list[np.ndarray], dict[str, str | None]]:
-    """Frames (RGB arrays) of the encounter reset with ``seed`` and each aircraft's outcome."""
+    """Frames (RGB arrays) of the encounter reset with ``seed`` and each aircraft's outcome.
+
+    Args:
+        scenario: the scenario.
+        controllers: ``{aircraft index: controller}`` as for the evaluation engine; the others
+            fly their scenario policy.
+        seed: the env reset seed of the encounter.
+        frame_every: draw every n-th step (and the last one).
+        width: frame width in pixels.
+        title: the frames' title (default: the scenario and the seed).
+        progress: show a progress bar over the episode's steps (on stderr).
+    """
+    from tqdm import tqdm
 
     ctrl = all_controllers(scenario, controllers)
     base = AcasParallelEnv(scenario, render_mode="rgb_array")
-    base._renderer = Renderer(base.scenario, "rgb_array", width_px=width)
+    base._renderer = Renderer(base.scenario, "rgb_array", width_px=width,
+                              title=title or f"scenario {scenario.name!r}, seed {seed}")
     names = base.possible_agents
     env = ScriptedAgents(
         base, policies={names[i]: c for i, c in ctrl.items() if isinstance(c, Policy)}
@@ -36,18 +56,21 @@ def render_encounter(
     frames = [np.asarray(base.render())]
     outcome: dict[str, str | None] = dict.fromkeys(names)
     step = 0
-    while base.agents:
-        actions = {}
-        for a in env.agents:
-            _, info = base.policy_input(a)
-            actions[a] = np.asarray(learned[a].act(obs[a][None], info), dtype=np.float64)
-        obs, _, _, _, infos = env.step(actions)
-        step += 1
-        for a, info in {**infos, **env.scripted_infos}.items():
-            if info.get("outcome") is not None:
-                outcome[a] = info["outcome"]
-        if step % frame_every == 0 or not base.agents:
-            frames.append(np.asarray(base.render()))
+    with tqdm(total=scenario.max_steps, desc="render", unit="step", disable=not progress,
+              file=sys.stderr, dynamic_ncols=True) as bar:
+        while base.agents:
+            actions = {}
+            for a in env.agents:
+                _, info = base.policy_input(a)
+                actions[a] = np.asarray(learned[a].act(obs[a][None], info), dtype=np.float64)
+            obs, _, _, _, infos = env.step(actions)
+            step += 1
+            bar.update(1)
+            for a, info in {**infos, **env.scripted_infos}.items():
+                if info.get("outcome") is not None:
+                    outcome[a] = info["outcome"]
+            if step % frame_every == 0 or not base.agents:
+                frames.append(np.asarray(base.render()))
     base.close()
     return frames, outcome
 
