@@ -154,7 +154,6 @@ def test_learning_aircraft_must_be_unique_or_named() -> None:
 
 
 def test_render_rgb_array() -> None:
-    pytest.importorskip("matplotlib")
     env = AcasGymEnv(render_mode="rgb_array")
     env.reset(seed=0)
     env.step(np.zeros(1, np.float32))

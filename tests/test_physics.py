@@ -70,10 +70,9 @@ def test_four_g_turn_through_the_core():
     env = acas_marl.parallel_env()
     _, infos = env.reset(seed=3)
     psi0 = infos["ownship"]["psi"]
-    for _ in range(100):
+    for k in range(100):
         _, _, _, _, infos = env.step({"ownship": np.ones(1), "traffic_0": np.zeros(1)})
-        if "ownship" not in infos:
-            pytest.skip("encounter ended early")
+        assert infos["ownship"]["outcome"] is None, f"the encounter ended at step {k + 1}"
     assert (infos["ownship"]["psi"] - psi0) % 360 == pytest.approx(56.19, abs=0.01)
 
 

@@ -10,34 +10,16 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import acas_marl
+from acas_marl.envs.single_agent import AcasGymEnv as _GymEnv
 from acas_marl.envs.vec_env import BatchedVecEnv
 from acas_marl.envs.wrappers import ScriptedAgents
 from acas_marl.errors import UserError
 from acas_marl.sim.policies import StraightFlight
 
 torch.set_num_threads(1)
-
-try:
-    from acas_marl.envs.single_agent import AcasGymEnv as _GymEnv
-except ImportError:  # the single-agent env may not exist yet: reduce ScriptedAgents by hand
-
-    class _GymEnv(gymnasium.Env):  # type: ignore[no-redef]
-        def __init__(self, scenario: Any = "paper", **overrides: Any) -> None:
-            self._env = ScriptedAgents(acas_marl.parallel_env(scenario, **overrides))
-            self.agent = self._env.possible_agents[0]
-            self.observation_space = self._env.observation_space(self.agent)
-            self.action_space = self._env.action_space(self.agent)
-
-        def reset(self, *, seed: int | None = None, options: Any = None) -> Any:
-            obs, infos = self._env.reset(seed=seed)
-            return obs[self.agent], infos[self.agent]
-
-        def step(self, action: Any) -> Any:
-            out = self._env.step({self.agent: action})
-            return tuple(d[self.agent] for d in out)
 
 
 def _dummy(n: int, **overrides: Any) -> DummyVecEnv:
@@ -57,7 +39,6 @@ def _assert_same_info(batched: dict[str, Any], dummy: dict[str, Any]) -> None:
 
 def test_spaces_shapes_and_dtypes() -> None:
     env = BatchedVecEnv("paper", n_envs=5, seed=0)
-    assert isinstance(env, VecEnv)
     single = _GymEnv("paper")
     assert env.observation_space == single.observation_space
     assert env.action_space == single.action_space
@@ -250,6 +231,7 @@ def test_attributes_and_wrappers() -> None:
 def test_ppo_learns_on_batched_env() -> None:
     env = BatchedVecEnv("paper", n_envs=4, seed=0, max_cycles=40)
     model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    assert model.get_env() is env  # SB3 takes it as a VecEnv: no DummyVecEnv around it
     model.learn(512)
     assert model.num_timesteps >= 512
     assert len(model.ep_info_buffer) > 0
