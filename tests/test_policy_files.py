@@ -9,6 +9,7 @@ import io
 import json
 import os
 import pickle
+import re
 import shlex
 import shutil
 import zipfile
@@ -108,7 +109,7 @@ def test_malicious_zip_runs_nothing(
     assert not marker.exists()
     if field == "ep_info_buffer":
         assert rc == 0, err
-        assert "GOAL" in out and "5 (100.00 %)" in out
+        assert re.search(r"^\s*GOAL\s+5 \(\s*100\.00 %\)", out, re.MULTILINE), out
     else:
         assert rc == 2
         _one_error_line(err, "evaluate")
