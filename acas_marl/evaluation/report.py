@@ -5,6 +5,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
+#: The one name of the baseline, everywhere a report names it.
+BASELINE = ("straight flight: every learning aircraft flies straight along its initial heading "
+            "(the paper's fly-to-goal agent, which starts on course)")
+
 
 def _fmt_ci(lo: float | None, hi: float | None, pct: bool = True) -> str:
     def f(x: float | None) -> str:
@@ -15,27 +19,57 @@ def _fmt_ci(lo: float | None, hi: float | None, pct: bool = True) -> str:
     return f"[{f(lo)}, {f(hi)}]"
 
 
+def pct(count: int, n: int) -> str:
+    """``count / n`` in percent with two decimals, or as many more as it takes for a count
+    that is neither 0 nor ``n`` to read neither ``0.00 %`` nor ``100.00 %``."""
+    if n <= 0:
+        return "-"
+    p = 100.0 * count / n
+    d = 2
+    while 0 < count < n and round(p, d) in (0.0, 100.0) and d < 12:
+        d += 1
+    return f"{p:.{d}f} %"
+
+
 def format_report(summary: Mapping[str, Any]) -> str:
     """The outcome table and the headline numbers, as printed by ``acas-marl evaluate``."""
     runs = [(k, summary[k]) for k in ("policy", "baseline") if k in summary]
     n = summary["episodes"]
+    primary = summary.get("primary_aircraft", "ownship")
+    n_aircraft = int(summary.get("n_aircraft", 2))
+    r_nmac = summary.get("r_nmac")
+    nmac_def = "NMAC: two aircraft closer than the sum of their collision radii"
+    if r_nmac is not None:
+        nmac_def += f" ({r_nmac:.4g} m)"
     lines = [
         f"scenario {summary['scenario']!r}, {n} encounters (seed {summary['seed']}), "
-        f"policy {summary['policy_name']}, the same encounters for both runs",
-        "",
-        f"{'outcome':<12}" + "".join(f"{name:>22}" for name, _ in runs),
+        f"policy {summary['policy_name']}; both runs fly the same encounters",
+        f"baseline: {summary.get('baseline_name', BASELINE)}",
+        f"{nmac_def} at any time in a step; loss of separation: closer than D_safe "
+        f"({summary['d_safe']:.4g} m)",
     ]
+    if settings := summary.get("applied_settings"):
+        lines.append(f"policy settings applied to the scenario: {settings}")
+    if n_aircraft > 2:
+        lines.append(f"outcomes, separation and path are those of {primary}; P(NMAC) is given "
+                     f"for {primary} and for any pair of the {n_aircraft} aircraft")
+    lines += ["", f"{primary + ' outcome':<16}" + "".join(f"{name:>22}" for name, _ in runs)]
     for key in ("goal", "collision", "timeout"):
         cells = "".join(
-            f"{s['outcomes'][key]:>12d} ({s['outcomes_pct'][key]:6.2f} %)" for _, s in runs
+            f"{s['outcomes'][key]:>10d} ({pct(s['outcomes'][key], n):>9})" for _, s in runs
         )
-        lines.append(f"{key.upper():<12}{cells}")
+        lines.append(f"{key.upper():<16}{cells}")
     lines.append("")
 
     def row(label: str, fn: Callable[[Mapping[str, Any]], str]) -> None:
         lines.append(f"{label:<34}" + "".join(f"{fn(s):>26}" for _, s in runs))
 
-    row("P(NMAC)", lambda s: f"{100 * s['p_nmac']:.4g} %")
+    if n_aircraft > 2 and all("p_nmac_primary" in s for _, s in runs):
+        row(f"P(NMAC of {primary})", lambda s: f"{100 * s['p_nmac_primary']:.4g} %")
+        row("  95 % Clopper-Pearson", lambda s: _fmt_ci(*s["p_nmac_primary_ci95"]))
+        row("P(NMAC, any pair)", lambda s: f"{100 * s['p_nmac']:.4g} %")
+    else:
+        row("P(NMAC)", lambda s: f"{100 * s['p_nmac']:.4g} %")
     row("  95 % Clopper-Pearson", lambda s: _fmt_ci(*s["p_nmac_ci95"]))
     los = f"loss of separation (< {summary['d_safe']:.4g} m)"
     row(los, lambda s: f"{100 * s['los_rate']:.4g} %")
@@ -61,7 +95,8 @@ def format_report(summary: Mapping[str, Any]) -> str:
     lo, hi = summary["crr_ci95"]
     lines.append("")
     lines.append(
-        "CRR = P(NMAC|policy) / P(NMAC|baseline) = "
+        ("CRR = P(NMAC, any pair | policy) / P(NMAC, any pair | baseline) = " if n_aircraft > 2
+         else "CRR = P(NMAC|policy) / P(NMAC|baseline) = ")
         + ("undefined (no baseline NMAC)" if crr is None else f"{crr:.4g}")
         + f", 95 % interval {_fmt_ci(lo, hi, pct=False)} (conditional binomial)"
     )

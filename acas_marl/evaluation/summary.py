@@ -37,7 +37,14 @@ def _describe(values: np.ndarray) -> dict[str, float | int | None]:
 
 
 def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict[str, Any]:
-    """The numbers of one run (one policy): outcomes, P(NMAC), loss of separation, metrics."""
+    """The numbers of one run (one policy): outcomes, P(NMAC), loss of separation, metrics.
+
+    Outcomes, loss of separation and the metrics are those of the primary aircraft (the first
+    learning aircraft with a goal, :func:`acas_marl.evaluation.engine.primary_aircraft`).
+    ``nmac`` counts the encounters with an NMAC between any pair of aircraft; ``nmac_primary``
+    those in which the primary aircraft was in one (its COLLISION outcome). With two aircraft
+    the two are the same.
+    """
 
     sc = res.scenario
     i = primary_aircraft(sc)
@@ -45,6 +52,7 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
     out = res.outcome[:, i]
     counts = {o.label: int(np.count_nonzero(out == o)) for o in FINAL}
     k_nmac = int(np.count_nonzero(res.nmac))
+    k_own = counts[Outcome.COLLISION.label]  # the primary aircraft's NMACs
     min_sep = res.metric("min_d_sep", i)
     ds = d_safe(sc, i)
     k_los = int(np.count_nonzero(min_sep < ds))
@@ -60,6 +68,7 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
         for e in order
     ]
     lo, hi = clopper_pearson(k_nmac, n, alpha) if n else (0.0, 1.0)
+    olo, ohi = clopper_pearson(k_own, n, alpha) if n else (0.0, 1.0)
     llo, lhi = clopper_pearson(k_los, n, alpha) if n else (0.0, 1.0)
     return {
         "outcomes": counts,
@@ -67,6 +76,9 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
         "nmac": k_nmac,
         "p_nmac": k_nmac / n if n else None,
         "p_nmac_ci95": [lo, hi],
+        "nmac_primary": k_own,
+        "p_nmac_primary": k_own / n if n else None,
+        "p_nmac_primary_ci95": [olo, ohi],
         "los": k_los,
         "los_rate": k_los / n if n else None,
         "los_rate_ci95": [llo, lhi],
