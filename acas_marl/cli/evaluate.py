@@ -21,9 +21,11 @@ from acas_marl.evaluation.engine import (
     run_batched,
 )
 from acas_marl.evaluation.files import write_episodes_csv, write_trajectories
-from acas_marl.evaluation.report import format_report
+from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
+from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
 from acas_marl.run_record import resolve_policy, scenario_for
+from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
 
 
 # --- the command ------------------------------------------------------------------------------
@@ -63,7 +65,6 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
 
     if args.episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
@@ -126,13 +127,16 @@ def run(args: argparse.Namespace) -> int:
         "policy_path": None if ppath is None else str(ppath),
         "batch": args.batch,
         "primary_aircraft": sc.aircraft[i0].name,
+        "n_aircraft": len(sc.aircraft),
+        "r_nmac": min((sc.aircraft[i0].r_collision + ac.r_collision
+                       for j, ac in enumerate(sc.aircraft) if j != i0), default=None),
+        "baseline_name": BASELINE,
         "d_safe": d_safe(sc, i0),
         "policy": summarize(results["policy"], worst=args.worst),
         "baseline": summarize(results["baseline"], worst=args.worst),
     }
     summary.update(compare(results["policy"], results["baseline"]))
     if len(sc.learning_agents) > 1:  # every aircraft: acas_marl.evaluation.multi_agent
-        from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
 
         summary["per_aircraft"] = per_aircraft_summary(results["policy"], results["baseline"])
     summary["wall_s"] = sum(r.wall_s for k, r in results.items() if k in runs)
