@@ -1,4 +1,7 @@
-"""The whole user path in subprocesses, with tiny budgets: train -> evaluate -> plot -> render."""
+"""The whole user path in subprocesses, with tiny budgets: train -> evaluate -> plot -> render.
+
+The one end-to-end test through ``python -m acas_marl.cli``; the other CLI tests call
+``acas_marl.cli.main`` in-process."""
 
 from __future__ import annotations
 
@@ -7,6 +10,8 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 TINY_HP = Path(__file__).with_name("tiny_ppo.yaml")
 ENV = {**os.environ, "MPLBACKEND": "Agg"}
@@ -23,6 +28,7 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow
 def test_train_evaluate_plot_render(tmp_path: Path) -> None:
     run = tmp_path / "run"
     r = _cli(
@@ -44,6 +50,9 @@ def test_train_evaluate_plot_render(tmp_path: Path) -> None:
     )
     assert r.returncode == 0, r.stderr
     assert (run / "best_model.zip").is_file()
+    # python -m acas_marl.cli is recorded as the console script's command
+    command = json.loads((run / "config.json").read_text())["command"]
+    assert command.startswith("acas-marl train --steps 512 "), command
 
     ev = tmp_path / "eval"
     r = _cli(
