@@ -1,4 +1,5 @@
-# paper: the scenario of the paper (Table 1), with the geometry of shared/paper/NOTES.md.
+# paper: the scenario of the paper (Table 1), with the geometry of
+# docs/model.md#reading-the-paper.
 # The default: acas_marl.parallel_env() and every CLI command use it. It loads to a Scenario
 # equal to acas_marl.sim.scenario.paper(), so it gives exactly the same episodes for the same seeds.
 # One learning ownship flies East to its goal; one straight-flying intruder comes from the
@@ -6,7 +7,7 @@
 # Format: docs/scenarios.md.
 version: 1
 name: paper
-description: Table 1 of the paper with the geometry of NOTES.md.
+description: Table 1 of the paper with the geometry of docs/model.md#reading-the-paper.
 airspace: {width: 320.0, height: 200.0}   # m
 dt: 0.01          # s: 100 decisions per second
 t_episode: 10.0   # s: at most 1000 steps

@@ -42,8 +42,8 @@ class AcasParallelEnv(ParallelEnv):
     Collision Avoidance Systems" (AIAA SciTech 2022): aircraft fly at constant speed and steer by
     commanding lateral acceleration; an aircraft with a goal tries to reach its waypoint without
     a near mid-air collision (NMAC). Geometry and the intended form of the paper's misprinted
-    reward equations follow ``shared/paper/NOTES.md``. Frame: x East, y North (m); headings in
-    degrees counter-clockwise from East.
+    reward equations follow docs/model.md#reading-the-paper. Frame: x East, y North (m);
+    headings in degrees counter-clockwise from East.
 
     Every aircraft of the scenario is an agent. Scripted aircraft (the paper's straight-flying
     traffic) are agents too; :class:`acas_marl.envs.wrappers.ScriptedAgents` flies them and
@@ -101,7 +101,7 @@ class AcasParallelEnv(ParallelEnv):
     South-East corner (310.4, 9.6) m heading U(115, 175) deg, with equal probability; 40 m/s.
 
     ## Episode End
-    After all aircraft move, in this order (NOTES.md):
+    After all aircraft move, in this order (docs/model.md#reading-the-paper):
     1. Termination, collision: two aircraft come closer than the sum of their collision radii
        (19.2 m in the paper) at any time during the step (a pass-through within one large step
        counts). It ends the episode of both.

@@ -44,8 +44,8 @@ class AcasGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     replaces psi and phi_goal with their sine and cosine.
 
     ## Rewards
-    The learning aircraft's reward of eqs. 23-30 as intended (NOTES.md): a time-discounted
-    shaping term while flying, +1000 on reaching the goal, -1000 on a collision.
+    The learning aircraft's reward of eqs. 23-30 as intended (docs/model.md#reading-the-paper): a
+    time-discounted shaping term while flying, +1000 on reaching the goal, -1000 on a collision.
 
     ## Starting State
     The scenario's encounter model, drawn by the parallel env's generator. ``reset(seed=s)``

@@ -22,7 +22,7 @@ acas_marl/Acas2D-v0:
     # the traffic until the timeout (docs/replication.md). At 10 Hz the same gamma spans the
     # 10 s episode (100 decisions).
     dt: 0.1
-    # psi/360 jumps from 1 to 0 at East, where the ownship flies (NOTES.md)
+    # psi/360 jumps from 1 to 0 at East, where the ownship flies (docs/model.md#reading-the-paper)
     observation: {heading_encoding: sincos}
   # The observation holds t / T and the shaping reward's d_t reaches 0 at T: the 10 s limit is
   # part of the task, so a timeout ends the episode without SB3's bootstrap from the value of

@@ -1,7 +1,7 @@
 # acas_marl scenario 'paper' (format: docs/scenarios.md)
 version: 1
 name: paper
-description: Table 1 of the paper with the geometry of NOTES.md.
+description: Table 1 of the paper with the geometry of docs/model.md#reading-the-paper.
 airspace:
   width: 320.0
   height: 200.0

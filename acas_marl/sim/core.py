@@ -3,8 +3,8 @@
 Every consumer steps encounters through :class:`Core`: the PettingZoo env with one encounter,
 the batched Monte-Carlo engine and vector envs with thousands. Kinematics and geometry come from
 :mod:`acas_marl.sim.physics`; outcomes (collision, then goal, then timeout), the reward (eqs. 23-30
-as intended, NOTES.md), the safety cost, the observation (eq. 21) and per-episode accumulators
-are computed here, once, inside the compiled loop.
+as intended, docs/model.md#reading-the-paper), the safety cost, the observation (eq. 21) and
+per-episode accumulators are computed here, once, inside the compiled loop.
 
 The kernels are numba functions written in the subset of Python that numba compiles; with
 ``NUMBA_DISABLE_JIT=1`` the same source runs as plain Python (slowly) with the same results.

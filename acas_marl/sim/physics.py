@@ -3,7 +3,8 @@
 Small scalar functions in SI units (angles in radians unless a name says ``_deg``), compiled
 with numba so that :mod:`acas_marl.sim.core` can call them from its batched loops; with
 ``NUMBA_DISABLE_JIT=1`` they are plain Python and give the same numbers. Equation numbers are
-those of the paper (``shared/paper/paper.md``); readings of the paper follow NOTES.md.
+those of the paper; where the code reads the paper in a particular way,
+docs/model.md#reading-the-paper says how and why.
 
 Frame: x East, y North; headings counter-clockwise from +x.
 """
@@ -101,8 +102,9 @@ def goal_geometry(
     Returns:
         d_goal (m): eq. 7, ``|p - p_g|``.
         phi_goal (deg, [0, 360)): eq. 9, the bearing of the goal, ``atan2(y_g - y, x_g - x)``.
-        d_dev (m): eq. 11 generalised (NOTES.md) to the signed perpendicular distance from the
-            start-goal line, ``d_goal sin(phi_goal - theta_0)`` with theta_0 the line's bearing.
+        d_dev (m): eq. 11 generalised (docs/model.md#reading-the-paper) to the signed
+            perpendicular distance from the start-goal line, ``d_goal sin(phi_goal - theta_0)``
+            with theta_0 the line's bearing.
             It reduces to eq. 11 when start and goal share y. Positive to the right of the line
             (south of it for the paper's eastbound ownship), as eq. 11's sign gives.
     """
@@ -140,8 +142,9 @@ def relative_geometry(
 
     Returns:
         d_sep (m): eq. 8, ``|p_a - p_t|``.
-        d_cpa (m): eq. 14, ``d_sep sin(phi_t - phi_at)``, with eq. 13 read as arctan2 (NOTES.md),
-            computed as the equivalent cross product ``(V_at x r) / |V_at|``, r = p_t - p_a.
+        d_cpa (m): eq. 14, ``d_sep sin(phi_t - phi_at)``, with eq. 13 read as arctan2
+            (docs/model.md#reading-the-paper), computed as the equivalent cross product
+            ``(V_at x r) / |V_at|``, r = p_t - p_a.
             Its magnitude is the miss distance of the straight-line relative motion; it is
             positive when the intruder will pass on the left of a's relative track, and the same
             seen from either aircraft. With no relative motion (V_at = 0) the separation never

@@ -5,8 +5,9 @@ random generator: :meth:`Scenario.sample_encounter` draws one encounter from the
 handed, so an encounter is a pure function of (scenario, seed).
 
 Units are SI throughout (metres, seconds, m/s, m/s^2); angles are degrees counter-clockwise from
-+x (East), as in NOTES.md. The built-in :func:`paper` scenario is Table 1 of the paper with the
-geometry of NOTES.md; ``scenarios/paper.yaml`` describes the same scenario as a file.
++x (East), x East and y North (docs/model.md#reading-the-paper). The built-in
+:func:`paper` scenario is Table 1 of the paper with the geometry of that section;
+``scenarios/paper.yaml`` describes the same scenario as a file.
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ class AircraftSpec:
 
 @dataclass(frozen=True)
 class RewardParams:
-    """Eqs. 23-30, as intended (NOTES.md). Exponents are those of eqs. 27-30."""
+    """Eqs. 23-30, as intended (docs/model.md#reading-the-paper). Exponents: eqs. 27-30."""
 
     r_goal: float = 1000.0
     r_collision: float = -1000.0
@@ -312,7 +313,8 @@ class Scenario:
 
 
 def paper() -> Scenario:
-    """The paper's scenario: Table 1 with the geometry of NOTES.md (the built-in default)."""
+    """The paper's scenario: Table 1 with the geometry of docs/model.md#reading-the-paper
+    (the built-in default)."""
     ownship = AircraftSpec(
         name="ownship",
         control="learn",
@@ -332,7 +334,7 @@ def paper() -> Scenario:
     return Scenario(
         name="paper",
         aircraft=(ownship, traffic),
-        description="Table 1 of the paper with the geometry of NOTES.md.",
+        description="Table 1 of the paper with the geometry of docs/model.md#reading-the-paper.",
     )
 
 

@@ -1,8 +1,8 @@
 """``acas-marl train``: PPO on the single-agent env, the paper's protocol by default.
 
-The paper (and NOTES.md): Stable-Baselines3 PPO with its default hyperparameters, 2^20 steps,
-an evaluation of 10 episodes every 2^15 steps keeping the best policy. This command runs exactly
-that unless told otherwise, and writes a run directory::
+The paper (docs/model.md#reading-the-paper): Stable-Baselines3 PPO with its default hyperparameters,
+2^20 steps, an evaluation of 10 episodes every 2^15 steps keeping the best policy. This command
+runs exactly that unless told otherwise, and writes a run directory::
 
     RUN/config.json          scenario, hyperparameters, seed, command line, package versions
     RUN/scenario.yaml        the exact scenario (scenario.txt: its repr, without a YAML writer)
