@@ -1,10 +1,10 @@
 """Hand-written baselines of the paper scenario's dynamics, for the benchmark's ratios.
 
 * :class:`MinimalEnv`: the smallest reasonable parallel env of these dynamics, in plain Python
-  and ``math``: dicts in, dicts out, two aircraft, no infos, no checks. It is the yardstick the
-  issue quotes (~140,000 steps/s) for "how fast can a Python env of this be".
+  and ``math``: dicts in, dicts out, two aircraft, no infos, no checks. It is the yardstick
+  (planned at ~140,000 steps/s) for "how fast can a Python env of this be".
 * :class:`NumpyBatch`: the same dynamics vectorised with plain numpy over arrays of encounters
-  (the issue quotes ~4,700,000 encounter-steps/s at 4,096 encounters).
+  (planned at ~4,700,000 encounter-steps/s at 4,096 encounters).
 
 Both do the work the core does each step for the paper scenario: exact-arc kinematics (eqs.
 1-3), collision by the minimum separation within the step, goal, timeout, relative geometry

@@ -44,9 +44,9 @@ import baselines  # noqa: E402
 import acas_marl  # noqa: E402
 
 ISSUE_QUOTES = {
-    "minimal": "~140,000 steps/s (issue #2)",
-    "authors": "~14,000 steps/s (the authors' implementation, issue #2)",
-    "numpy": "~4,700,000 encounter-steps/s (issue #2)",
+    "minimal": "~140,000 steps/s",
+    "authors": "~14,000 steps/s for the authors' implementation",
+    "numpy": "~4,700,000 encounter-steps/s",
 }
 
 
@@ -459,7 +459,7 @@ def section_d(cfg: argparse.Namespace) -> list[Row]:
             base = None if name == dummy8 else f"AcasGymEnv, DummyVecEnv x 8: {kind}"
             row = Row(sec, f"{name}: {kind}", out[name][pos], "steps/s", base)
             if name == "BatchedVecEnv x 8" and pos == 0:
-                row.target = ">= DummyVecEnv x 8 (issue #6)"
+                row.target = ">= DummyVecEnv x 8"
                 row.met = row.median >= statistics.median(out[dummy8][0])
             rows.append(row)
     return rows
@@ -564,14 +564,14 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
         "  dynamics (exact-arc kinematics, in-step collision, goal, timeout, eqs. 7-15, reward,",
         "  both observations) in plain Python with `math`, dict in, dict out, *without* infos or",
         "  input checks; the benchmark first checks that it gives the core's observations and",
-        "  rewards. Ours also returns the 20 raw info fields per agent per step (issue #2, item 6)",
-        f"  and validates actions. For reference the issue quotes {ISSUE_QUOTES['minimal']} for",
-        f"  such a minimal env and {ISSUE_QUOTES['authors']}.",
+        "  rewards. Ours also returns the 20 raw info fields per agent per step and validates",
+        "  actions. For reference, the figures this benchmark was planned against are",
+        f"  {ISSUE_QUOTES['minimal']} for such a minimal env and {ISSUE_QUOTES['authors']}.",
         "- **(b)** `acas_marl.sim.core.Core` with 4,096 paper encounters, zero actions, the first",
         f"  {cfg.core_steps} steps of each repeat (live encounter-steps counted), versus",
         "  `benchmarks/baselines.py:NumpyBatch`, the same dynamics and outputs (reward, both",
-        "  observations) as whole-array numpy operations. The issue quotes",
-        f"  {ISSUE_QUOTES['numpy']} for plain numpy.",
+        "  observations) as whole-array numpy operations. The figure it was planned against",
+        f"  is {ISSUE_QUOTES['numpy']} for plain numpy.",
         "- **(c)** `acas_marl.evaluation.run_reference` (one encounter at a time through the",
         "  parallel env, the SB3 policy called through `model.predict` once per step) versus",
         "  `run_batched` (the encounters in one core, the policy on the whole batch per step), on",
