@@ -283,3 +283,45 @@ def scenario_for(arg: str | None, policy: PolicyRecord | None = None) -> tuple[S
         raise
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise UserError(f"--scenario {name}: {exc}") from None
+
+
+def apply_policy_settings(scenario: Scenario, policy: PolicyRecord) -> tuple[Scenario, str | None]:
+    """``scenario`` flown as ``policy`` needs it: the decision interval ``dt`` and the
+    observation settings (heading encoding, normalisation, intruders observed) the policy was
+    trained with; the encounters, airspace, aircraft and episode length stay the scenario's.
+
+    Returns:
+        The scenario to fly, and a one-line description of what was changed (None if nothing).
+
+    Raises:
+        UserError: the scenario has more other aircraft than the policy observes (its
+            ``observation.n_intruders``): the policy would fly blind to some of them.
+    """
+    own = policy.scenario
+    if own is None:
+        return scenario, None
+    k = own.observation.n_intruders
+    m = len(scenario.aircraft) - 1
+    if m > k:
+        raise UserError(
+            f"policy {policy.name!r} observes {k} intruder(s) (observation.n_intruders = {k} in "
+            f"{policy.scenario_source}), but scenario {scenario.name!r} has {m} other aircraft; "
+            f"use a policy trained with observation.n_intruders >= {m}"
+        )
+    changes: list[str] = []
+    if own.dt != scenario.dt:
+        changes.append(f"dt {scenario.dt:g} -> {own.dt:g} s")
+    for f in dataclasses.fields(own.observation):
+        a, b = getattr(scenario.observation, f.name), getattr(own.observation, f.name)
+        if a != b:
+            changes.append(f"observation.{f.name} {a} -> {b}")
+    if not changes:
+        return scenario, None
+    t_episode = scenario.t_episode
+    if abs(t_episode / own.dt - round(t_episode / own.dt)) > 1e-9:
+        raise UserError(
+            f"scenario {scenario.name!r}: t_episode = {t_episode:g} s is not a whole number of "
+            f"the policy's decision interval dt = {own.dt:g} s"
+        )
+    flown = scenario.with_overrides(dt=own.dt, observation=own.observation)
+    return flown, ", ".join(changes) + f" (from {policy.scenario_source})"

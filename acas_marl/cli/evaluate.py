@@ -24,7 +24,7 @@ from acas_marl.evaluation.files import write_episodes_csv, write_trajectories
 from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
 from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
-from acas_marl.run_record import resolve_policy, scenario_for
+from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
 
 
@@ -62,9 +62,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
-    torch.set_num_threads(1)
 
     if args.episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
@@ -75,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
     policy = resolve_policy(args.policy)
     kind, ppath = policy.kind, policy.path
     sc, sc_name = scenario_for(args.scenario, policy)
+    applied = None
+    if args.scenario is not None:  # another scenario: fly it with the policy's own settings
+        sc, applied = apply_policy_settings(sc, policy)
     if not any(ac.control == "learn" for ac in sc.aircraft):
         raise UserError(f"scenario {sc_name!r} has no learning aircraft to evaluate")
     try:
@@ -92,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
         policy_name = "baseline"
     else:
         assert ppath is not None
+        import torch
+
+        torch.set_num_threads(1)
         ctrl = load_policy(ppath, sc, trust=args.trust_policy)
         policy_name = "pretrained" if kind == "pretrained" else str(ppath)
         runs["policy"] = policy_controllers(sc, ctrl)
@@ -115,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {
         "scenario": sc.name,
         "scenario_arg": sc_name,
+        "applied_settings": applied,
         "heading_encoding": sc.observation.heading_encoding,
         "episodes": args.episodes,
         "seed": args.seed,

@@ -7,12 +7,13 @@ an evaluation's ``episodes.csv`` (and its list of worst encounters) replays exac
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from acas_marl.errors import UserError
 from acas_marl.evaluation.controllers import load_policy
 from acas_marl.evaluation.engine import baseline_controllers, policy_controllers
-from acas_marl.run_record import resolve_policy, scenario_for
+from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.viz.gif import render_encounter, write_gif
 
 
@@ -33,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=20.0,
                         help="GIF frames per second (default 20: real time with the defaults)")
     parser.add_argument("--width", type=int, default=640, help="frame width in pixels")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--trust-policy", action="store_true",
                         help="load the policy with SB3's own loader, which unpickles the file "
                              "and so runs any code it carries: only for files you trust "
@@ -41,10 +43,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
-    torch.set_num_threads(1)
-
     if args.frame_every is not None and args.frame_every < 1:
         raise UserError(f"--frame-every must be >= 1, got {args.frame_every}")
     if args.fps <= 0:
@@ -53,19 +51,30 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--width must be at least 64 pixels, got {args.width}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
-    policy = resolve_policy(args.policy)
-    sc, _ = scenario_for(args.scenario, policy)
-    if policy.path is None:
-        ctrls = baseline_controllers(sc)
-    else:
-        ctrls = policy_controllers(sc, load_policy(policy.path, sc, trust=args.trust_policy))
     out = Path(args.out)
     if out.suffix.lower() != ".gif":
         raise UserError(f"--out {args.out}: the file name must end in .gif")
     if not out.parent.exists():
         raise UserError(f"--out {args.out}: directory {str(out.parent)!r} does not exist")
+    policy = resolve_policy(args.policy)
+    sc, _ = scenario_for(args.scenario, policy)
+    applied = None
+    if args.scenario is not None:  # another scenario: fly it with the policy's own settings
+        sc, applied = apply_policy_settings(sc, policy)
+    if policy.path is None:
+        ctrls = baseline_controllers(sc)
+    else:
+        import torch
+
+        torch.set_num_threads(1)
+        ctrls = policy_controllers(sc, load_policy(policy.path, sc, trust=args.trust_policy))
     frame_every = args.frame_every or max(1, round(0.05 / sc.dt))
-    frames, outcome = render_encounter(sc, ctrls, args.seed, frame_every, args.width)
+    if applied is not None:
+        print(f"policy settings applied to the scenario: {applied}", file=sys.stderr)
+    label = "baseline (straight flight)" if policy.path is None else policy.name
+    title = f"scenario {sc.name!r}, policy {label}, seed {args.seed}"
+    frames, outcome = render_encounter(sc, ctrls, args.seed, frame_every, args.width, title=title,
+                                       progress=not args.no_progress)
     write_gif(frames, out, args.fps)
     summary = ", ".join(f"{a}: {o}" for a, o in outcome.items())
     print(f"wrote {out} ({len(frames)} frames; {summary})")
