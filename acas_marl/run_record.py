@@ -162,11 +162,16 @@ class RunDirectory:
         return folder / f"ckpt_{timesteps:09d}.zip"
 
     def policy(self) -> Path:
-        """The policy a user means by the run: its best model, else its final one."""
+        """The policy a user means by the run: its best model, else its final one, else its
+        newest checkpoint (a run interrupted before any evaluation)."""
         for name in (BEST_MODEL, FINAL_MODEL):
             if self.file(name).is_file():
                 return self.file(name)
-        raise UserError(f"{self.path}: the directory has no {BEST_MODEL} or {FINAL_MODEL}")
+        ckpts = self.checkpoints()
+        if ckpts:
+            return ckpts[-1]
+        raise UserError(f"{self.path}: the directory has no {BEST_MODEL}, {FINAL_MODEL} or "
+                        "checkpoint")
 
     def scenario(self) -> Scenario:
         """The exact scenario the run trained on: ``scenario.yaml``, else rebuilt from

@@ -74,6 +74,7 @@ def make_monitor(
         def __init__(self) -> None:
             super().__init__(verbose=0)
             self.stop_requested = False
+            self.reached_total = False
             self.state = state
             self.bar: Any = None
 
@@ -99,6 +100,9 @@ def make_monitor(
             if t >= self.next_ckpt:
                 self.next_ckpt += checkpoint_freq
                 self.checkpoint()
+            if t >= total_steps:  # SB3 would finish the rollout; --steps means steps
+                self.reached_total = True
+                return False
             return not self.stop_requested
 
         def evaluate(self) -> None:
@@ -146,7 +150,7 @@ def make_monitor(
 
         def _on_training_end(self) -> None:
             if self.bar is not None:
-                self.bar.update(self.num_timesteps - self.last_bar)
+                self.bar.update(min(self.num_timesteps, total_steps) - self.last_bar)
                 self.bar.close()
 
     return _Monitor()

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from acas_marl.envs.shared_policy import JointEvalEnv
 from acas_marl.envs.single_agent import ENV_ID, AcasGymEnv
 from acas_marl.errors import UserError
 from acas_marl.run_record import (
@@ -188,8 +189,25 @@ def run(args: argparse.Namespace) -> int:
                 tensorboard_log=str(run_dir / "tb"), **settings["ppo_kwargs"])
     state: dict[str, Any] = {"timesteps": 0, "best_mean_reward": None, "best_timesteps": None,
              "eval_episodes_done": 0, "last_checkpoint": None, "segments": []}
+    _notices(model, settings["steps"], settings["eval_freq"])
     return _train(model, sc, run_dir, settings["seed"], settings["steps"], settings, state,
                   progress=not args.no_progress, reset_num_timesteps=True)
+
+
+def _notices(model: Any, steps: int, eval_freq: int) -> None:
+    """Say up front what a budget means: PPO learns from whole rollouts, and a run whose
+    evaluations all lie beyond its end chooses no best model."""
+    rollout = int(model.n_steps) * int(model.n_envs)
+    if steps % rollout:
+        print(f"acas-marl train: training stops at {steps} environment steps; PPO learns from "
+              f"whole rollouts of {rollout} (n_steps {model.n_steps} x {model.n_envs} envs), so "
+              f"the last {steps % rollout} steps are collected but not learned from"
+              + (" (no update at all)" if steps < rollout else ""),
+              file=sys.stderr)
+    if eval_freq > steps:
+        print(f"acas-marl train: --eval-freq {eval_freq} > --steps {steps}: no evaluation will "
+              "run, so no best model is chosen (the run's policy is final_model.zip)",
+              file=sys.stderr)
 
 
 def _command_line() -> str:
@@ -251,7 +269,6 @@ def _train(
     state: dict[str, Any], progress: bool, reset_num_timesteps: bool,
 ) -> int:
     if len(sc.learning_agents) > 1:  # all learning aircraft fly the policy being trained
-        from acas_marl.envs.shared_policy import JointEvalEnv
 
         eval_env: Any = JointEvalEnv(sc)
     else:
@@ -286,9 +303,13 @@ def _train(
     done = int(model.num_timesteps)
     if not interrupted:
         save_model_atomic(model, run_dir / "final_model.zip")
-    if not (run_dir / "best_model.zip").exists():
-        # no evaluation happened yet (tiny budgets, early stop): the latest policy is the best
-        save_model_atomic(model, run_dir / "best_model.zip")
+    evaluated = state.get("best_timesteps") is not None
+    if not evaluated:
+        # no evaluation ran: nothing was chosen, so nothing is called best (the run's policy
+        # is its final model, or its last checkpoint when interrupted: RunDirectory.policy)
+        print("no evaluation ran before the end (--eval-freq "
+              f"{settings['eval_freq']} > {done} steps): the run has no best model",
+              file=sys.stderr)
     segment = {"start_timesteps": start_steps, "end_timesteps": done,
                "wall_time_s": round(wall, 2),
                "steps_per_s": round((done - start_steps) / wall, 1) if wall > 0 else None,
@@ -308,7 +329,10 @@ def _train(
         "best_timesteps": state["best_timesteps"], "segments": state["segments"],
     })
     status = "interrupted" if interrupted else "finished"
+    policy = run_dir / "best_model.zip" if evaluated else (ckpt if interrupted else
+                                                         run_dir / "final_model.zip")
+    what = "best model" if evaluated else "policy"
     print(f"{status} at {done} steps in {wall:.1f} s ({segment['steps_per_s']} steps/s); "
-          f"best model: {run_dir / 'best_model.zip'}", file=sys.stderr)
+          f"{what}: {policy}", file=sys.stderr)
     return 130 if interrupted else 0
 
