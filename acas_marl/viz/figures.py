@@ -37,11 +37,13 @@ _OUTCOME_COLOURS = {"goal": "tab:green", "collision": "tab:red", "timeout": "tab
 
 
 
-def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.5)) -> Any:
+def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.5),
+            share: bool = False) -> Any:
+    """A figure and its axes grid; ``share``: panels that compare runs share both axes."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=size, layout="constrained")
-    axes = fig.subplots(nrows, ncols, squeeze=False)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=share, sharey=share)
     return fig, axes
 
 
@@ -66,15 +68,17 @@ def read_episodes(path: Path) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def _airspace(ax: Any, scenario: Any) -> None:
+def _airspace(ax: Any, scenario: Any, colours: dict[int, str] | None = None) -> None:
+    """The airspace and the goal circles (in each aircraft's colour when given)."""
     from matplotlib.patches import Circle, Rectangle
 
     a = scenario.airspace
     ax.add_patch(Rectangle((0, 0), a.width, a.height, fill=False, lw=1.0, ec="0.3"))
-    for ac in scenario.aircraft:
+    for i, ac in enumerate(scenario.aircraft):
         if ac.goal is not None:
+            ec = (colours or {}).get(i, "tab:blue")
             ax.add_patch(Circle((ac.goal.x, ac.goal.y), ac.goal.radius, fill=False, ls="--",
-                                ec="tab:blue"))
+                                ec=ec))
     m = 0.05 * max(a.width, a.height)
     ax.set_xlim(-m, a.width + m)
     ax.set_ylim(-m, a.height + m)
@@ -84,7 +88,12 @@ def _airspace(ax: Any, scenario: Any) -> None:
 
 
 def plot_trajectories(traj: Any, run: str, scenario: Any, path: Path, dpi: int) -> Path:
-    """Figs. 2 and 7: every recorded trajectory; the primary aircraft coloured by outcome."""
+    """Figs. 2 and 7: every recorded trajectory.
+
+    With one learning aircraft, its tracks are coloured by outcome and the other aircraft's are
+    grey. With several (cooperative scenarios), every aircraft with a goal has its own colour
+    and an NMAC is marked with a red cross where it happened.
+    """
     from matplotlib.lines import Line2D
 
     data = traj[run]
@@ -92,27 +101,47 @@ def plot_trajectories(traj: Any, run: str, scenario: Any, path: Path, dpi: int) 
     ix, iy = fields.index("x"), fields.index("y")
     outcome = traj[f"{run}_outcome"]
     primary = int(traj["primary"])
+    agents = [str(a) for a in traj["agents"]]
     fig, axes = _figure(size=(8.0, 5.4))
     ax = axes[0, 0]
-    _airspace(ax, scenario)
     K, _, N, _ = data.shape
-    for k in range(K):
-        for i in range(N):
-            if i != primary:
+    movers = [i for i, ac in enumerate(scenario.aircraft) if ac.goal is not None][:N]
+    palette = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink",
+               "tab:olive", "tab:cyan")
+    colours = {i: palette[n % len(palette)] for n, i in enumerate(movers)}
+    _airspace(ax, scenario, colours if len(movers) > 1 else None)
+    handles: list[Any] = []
+    if len(movers) > 1:
+        for i in movers:
+            colour = colours[i]
+            for k in range(K):
                 x, y = data[k, :, i, ix], data[k, :, i, iy]
                 ok = np.isfinite(x)
-                ax.plot(x[ok], y[ok], color="0.55", lw=0.4, alpha=0.25)
-    # the rarer outcomes last, so that they stay visible
-    for code in (1, 3, 2):
-        for k in np.flatnonzero(outcome[:, primary] == code).tolist():
-            x, y = data[k, :, primary, ix], data[k, :, primary, iy]
-            ok = np.isfinite(x)
-            ax.plot(x[ok], y[ok], color=_OUTCOME_COLOURS[Outcome(code).label], lw=0.5,
-                    alpha=0.35 if code == 1 else 0.8)
-    counts = {o.label: int(np.sum(outcome[:, primary] == o)) for o in FINAL}
-    handles = [Line2D([], [], color=_OUTCOME_COLOURS[n], label=f"{n} ({counts[n]})")
-               for n in ("goal", "collision", "timeout")]
-    handles.append(Line2D([], [], color="0.55", label="other aircraft"))
+                ax.plot(x[ok], y[ok], color=colour, lw=0.5, alpha=0.35)
+                if outcome[k, i] == Outcome.COLLISION and ok.any():
+                    last = np.flatnonzero(ok)[-1]
+                    ax.plot([x[last]], [y[last]], marker="x", color="tab:red", ms=4)
+            n_goal = int(np.sum(outcome[:, i] == Outcome.GOAL))
+            handles.append(Line2D([], [], color=colour, label=f"{agents[i]}: goal {n_goal}/{K}"))
+        handles.append(Line2D([], [], color="tab:red", marker="x", ls="", label="NMAC"))
+    else:
+        for k in range(K):
+            for i in range(N):
+                if i != primary:
+                    x, y = data[k, :, i, ix], data[k, :, i, iy]
+                    ok = np.isfinite(x)
+                    ax.plot(x[ok], y[ok], color="0.55", lw=0.4, alpha=0.25)
+        # the rarer outcomes last, so that they stay visible
+        for code in (Outcome.GOAL, Outcome.TIMEOUT, Outcome.COLLISION):
+            for k in np.flatnonzero(outcome[:, primary] == code).tolist():
+                x, y = data[k, :, primary, ix], data[k, :, primary, iy]
+                ok = np.isfinite(x)
+                ax.plot(x[ok], y[ok], color=_OUTCOME_COLOURS[code.label], lw=0.5,
+                        alpha=0.35 if code == Outcome.GOAL else 0.8)
+        counts = {o.label: int(np.sum(outcome[:, primary] == o)) for o in FINAL}
+        handles = [Line2D([], [], color=_OUTCOME_COLOURS[n], label=f"{n} ({counts[n]})")
+                   for n in ("goal", "collision", "timeout")]
+        handles.append(Line2D([], [], color="0.55", label="other aircraft"))
     ax.legend(handles=handles, loc="upper left", fontsize=8)
     label = "trained policy" if run == "policy" else "baseline (straight flight)"
     ax.set_title(f"{label}: {K} test encounters")
@@ -181,7 +210,7 @@ def plot_threat_time(episodes: dict[str, dict[str, np.ndarray]], path: Path, dpi
 def plot_mission(episodes: dict[str, dict[str, np.ndarray]], path: Path, dpi: int) -> Path:
     """Fig. 10: path length against time of each episode, policy and baseline, by outcome."""
     runs = [name for name in ("baseline", "policy") if name in episodes]
-    fig, axes = _figure(1, len(runs), size=(5.5 * len(runs), 4.2))
+    fig, axes = _figure(1, len(runs), size=(5.5 * len(runs), 4.2), share=True)
     for ax, name in zip(axes[0], runs, strict=True):
         e = episodes[name]
         for outcome, colour in _OUTCOME_COLOURS.items():
