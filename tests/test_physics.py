@@ -15,8 +15,10 @@ from acas_marl.sim.physics import (
     goal_geometry,
     heading_error_deg,
     min_distance_in_step,
+    power,
     relative_geometry,
     turn_rate,
+    wrap_deg,
 )
 from acas_marl.sim.scenario import G0, AircraftSpec, Scenario, StartState
 
@@ -139,6 +141,34 @@ def test_goal_geometry_and_d_dev_sign():
     # a diagonal line: signed perpendicular distance, not eq. 11's literal form
     _, _, d_dev_d = goal_geometry(0.0, 10.0, 0.0, 0.0, 100.0, 100.0)
     assert d_dev_d == pytest.approx(-10.0 / math.sqrt(2.0))
+
+
+@pytest.mark.parametrize("k", [4.0, 0.5, 1.0, 2.0, 1.7, 3.0])
+def test_power_is_x_to_the_k(k):
+    """The fast paths for the paper's exponents and the general case agree with ``x ** k``."""
+    for x in (0.0, 0.3, 1.0, 2.5):
+        assert power(x, k) == pytest.approx(x**k, rel=1e-12, abs=0.0)
+
+
+@settings(deadline=None)
+@given(angle=st.floats(-1e4, 1e4))
+def test_wrap_deg_is_in_range_and_congruent(angle):
+    w = wrap_deg(angle)
+    assert 0.0 <= w < 360.0
+    assert math.cos(math.radians(w - angle)) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_wrap_deg_edges():
+    assert wrap_deg(-1e-20) == 0.0  # -1e-20 + 360 rounds to 360, which is 0
+    assert wrap_deg(-90.0) == 270.0 and wrap_deg(360.0) == 0.0 and wrap_deg(-720.0) == 0.0
+    assert wrap_deg(725.0) == pytest.approx(5.0)
+
+
+def test_goal_geometry_with_goal_at_the_start():
+    """No start-goal line: the deviation is 0, distance and bearing still defined."""
+    d_goal, phi, d_dev = goal_geometry(13.0, 4.0, 10.0, 0.0, 10.0, 0.0)
+    assert (d_goal, d_dev) == (pytest.approx(5.0), 0.0)
+    assert phi == pytest.approx(math.degrees(math.atan2(-4.0, -3.0)) + 360.0)
 
 
 def test_heading_error_wraps():
