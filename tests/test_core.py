@@ -212,3 +212,41 @@ def test_accumulators_path_length_and_min_separation():
     assert acc["cost"] == cost
     assert acc["ret"] == pytest.approx(ret, rel=1e-12)
     assert acc["ret"] != 0.0
+
+
+def test_raw_sincos_observation_with_padding_and_an_aircraft_without_goal():
+    """normalise: false, heading_encoding: sincos, K = 2 with one intruder: the raw values of
+    the infos, angles as sin/cos, zeros for the goal features of the goal-less traffic and a
+    raw padding triple (far away, wide miss, diverging)."""
+    from acas_marl.sim.observation import observation_names
+    from acas_marl.sim.scenario import ObservationParams
+
+    sc = acas_marl.paper().with_overrides(
+        observation=ObservationParams(normalise=False, heading_encoding="sincos", n_intruders=2)
+    )
+    names = observation_names(sc)
+    assert len(names) == 7 + 6
+    env = acas_marl.parallel_env(sc)
+    obs, infos = env.reset(seed=3)
+    far = sc.airspace.diagonal + 2.0 * 40.0 * sc.t_episode
+    for _ in range(30):
+        for agent, o in obs.items():
+            i = infos[agent]
+            got = dict(zip(names, o.tolist(), strict=True))
+            rad = math.radians(i["psi"])
+            assert (got["t"], got["sin_psi"], got["cos_psi"]) == pytest.approx(
+                (i["t"], math.sin(rad), math.cos(rad)), abs=1e-5)
+            if agent == "ownship":
+                g = math.radians(i["phi_goal"])
+                assert (got["d_dev"], got["d_goal"]) == pytest.approx(
+                    (i["d_dev"], i["d_goal"]), rel=1e-6)
+                assert (got["sin_phi_goal"], got["cos_phi_goal"]) == pytest.approx(
+                    (math.sin(g), math.cos(g)), abs=1e-6)
+            else:  # no goal: zeros in either encoding
+                assert [got[k] for k in ("d_dev", "d_goal", "sin_phi_goal", "cos_phi_goal")] == [
+                    0.0, 0.0, 0.0, 0.0]
+            assert (got["d_sep_0"], got["d_cpa_0"], got["v_closing_0"]) == pytest.approx(
+                (i["d_sep"], i["d_cpa"], i["v_closing"]), rel=1e-5, abs=1e-4)
+            assert (got["d_sep_1"], got["d_cpa_1"], got["v_closing_1"]) == pytest.approx(
+                (far, far, 80.0), rel=1e-6)
+        obs, _, _, _, infos = env.step({a: np.array([0.5]) for a in env.agents})
