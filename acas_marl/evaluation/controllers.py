@@ -42,7 +42,6 @@ class SB3Controller:
     def __init__(self, model: Any, name: str = "policy") -> None:
         import torch
 
-        torch.set_num_threads(1)
         self.model = model
         self.name = name
         self.policy = model.policy

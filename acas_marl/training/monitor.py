@@ -11,8 +11,13 @@ from typing import Any
 import numpy as np
 
 from acas_marl.envs.single_agent import AcasGymEnv
+from acas_marl.evaluation.controllers import SB3Controller
+from acas_marl.evaluation.engine import policy_controllers, run_batched
 from acas_marl.run_record import save_model_atomic, write_json_atomic
 from acas_marl.seeding import callback_seeds
+from acas_marl.sim.core import ACCUMULATOR_FIELDS
+from acas_marl.sim.outcome import Outcome
+from acas_marl.sim.scenario import Scenario
 
 
 # -- evaluation during training ---------------------------------------------------------------
@@ -38,6 +43,31 @@ def run_episodes(
     return {"returns": np.asarray(returns), "lengths": np.asarray(lengths), **outcomes}
 
 
+def batched_episodes(model: Any, scenario: Scenario, seeds: np.ndarray) -> dict[str, Any]:
+    """The same numbers as :func:`run_episodes` on the same seeds, from the batched engine:
+    every episode at once, the policy's actor run on the whole batch (about a hundred times
+    faster than one ``model.predict`` per step).
+
+    With one learning aircraft: its return, the episode's steps and its outcome. With several
+    (one shared policy): the sum of their returns, and the outcome as
+    :class:`acas_marl.envs.shared_policy.JointEvalEnv` counts it (collision if any aircraft
+    collided, goal if every learning aircraft with a goal reached it, else timeout).
+    """
+    res = run_batched(scenario, seeds, policy_controllers(scenario, SB3Controller(model)))
+    learners = [i for i, ac in enumerate(scenario.aircraft) if ac.control == "learn"]
+    returns = res.acc[:, learners, ACCUMULATOR_FIELDS.index("return")].sum(axis=1)
+    if len(learners) == 1:
+        out = res.outcome[:, learners[0]]
+        goal, coll = out == Outcome.GOAL, out == Outcome.COLLISION
+    else:
+        with_goal = [i for i in learners if scenario.aircraft[i].goal is not None]
+        coll = np.any(res.outcome[:, learners] == Outcome.COLLISION, axis=1)
+        goal = ~coll & np.all(res.outcome[:, with_goal] == Outcome.GOAL, axis=1)
+    n_goal, n_coll = int(goal.sum()), int(coll.sum())
+    return {"returns": returns, "lengths": res.steps.astype(np.float64), "goal": n_goal,
+            "collision": n_coll, "timeout": res.n - n_goal - n_coll}
+
+
 def model_predictor(model: Any) -> Callable[[np.ndarray], np.ndarray]:
     """Deterministic actions of an SB3 model, one observation at a time."""
 
@@ -56,7 +86,7 @@ EVAL_FIELDS = ("timesteps", "mean_reward", "std_reward", "mean_length", "goal", 
 # -- the callback -----------------------------------------------------------------------------
 def make_monitor(
     run_dir: Path,
-    eval_env: AcasGymEnv,
+    scenario: Scenario,
     seed: int,
     eval_freq: int,
     eval_episodes: int,
@@ -65,9 +95,10 @@ def make_monitor(
     state: dict[str, Any],
     progress: bool,
 ) -> Any:
-    """The SB3 callback of a run: an evaluation of ``eval_episodes`` episodes every
-    ``eval_freq`` steps keeping the best model, checkpoints, the progress bar, and the stop flag
-    that SIGINT/SIGTERM set (SB3 is imported only here, when training)."""
+    """The SB3 callback of a run: an evaluation of ``eval_episodes`` episodes of ``scenario``
+    every ``eval_freq`` steps (:func:`batched_episodes`) keeping the best model, checkpoints,
+    the progress bar, and the stop flag that SIGINT/SIGTERM set (SB3 is imported only here,
+    when training)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Monitor(BaseCallback):
@@ -108,7 +139,7 @@ def make_monitor(
         def evaluate(self) -> None:
             st = self.state
             seeds = callback_seeds(seed, eval_episodes, st["eval_episodes_done"])
-            res = run_episodes(model_predictor(self.model), eval_env, seeds)
+            res = batched_episodes(self.model, scenario, seeds)
             st["eval_episodes_done"] += eval_episodes
             mean = float(res["returns"].mean())
             best = st["best_mean_reward"] is None or mean > st["best_mean_reward"]

@@ -38,8 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from acas_marl.envs.shared_policy import JointEvalEnv
-from acas_marl.envs.single_agent import ENV_ID, AcasGymEnv
+from acas_marl.envs.single_agent import ENV_ID
 from acas_marl.errors import UserError
 from acas_marl.run_record import (
     RunDirectory,
@@ -268,13 +267,8 @@ def _train(
     model: Any, sc: Scenario, run_dir: Path, seed: int, steps: int, settings: Mapping[str, Any],
     state: dict[str, Any], progress: bool, reset_num_timesteps: bool,
 ) -> int:
-    if len(sc.learning_agents) > 1:  # all learning aircraft fly the policy being trained
-
-        eval_env: Any = JointEvalEnv(sc)
-    else:
-        eval_env = AcasGymEnv(sc)
     monitor = make_monitor(
-        run_dir, eval_env, seed, settings["eval_freq"], settings["eval_episodes"],
+        run_dir, sc, seed, settings["eval_freq"], settings["eval_episodes"],
         settings["checkpoint_freq"], steps, state, progress,
     )
     signals = {"n": 0}
