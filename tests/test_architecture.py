@@ -6,7 +6,7 @@ the layers below it, never above::
     base        errors, version, seeding, pretrained
     sim         physics, core, observation, outcome, scenario*, policies
     envs        parallel, single_agent, vec_env, shared_policy, wrappers, info, rendering
-    records     run_record, policy_file
+    records     run_record, policy_zip, policy_file
     evaluation  stats, controllers, engine, summary, multi_agent, files, report
     training    hyperparams, envs, monitor, trainer
     viz         figures, gif
@@ -29,6 +29,7 @@ LAYERS: dict[str, int] = {
     "acas_marl.envs": 2,
     "acas_marl.run_record": 3,
     "acas_marl.policy_file": 3,
+    "acas_marl.policy_zip": 3,
     "acas_marl.evaluation": 4,
     "acas_marl.training": 5,
     "acas_marl.viz": 6,
