@@ -19,6 +19,7 @@ from acas_marl.evaluation.engine import (
     policy_controllers,
     primary_aircraft,
     run_batched,
+    trajectory_shape,
 )
 from acas_marl.evaluation.files import write_episodes_csv, write_trajectories
 from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
@@ -26,7 +27,10 @@ from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
+from acas_marl.sim.scenario import Scenario
 
+#: The most memory the recorded tracks of a run (policy and baseline together) may take.
+TRAJECTORY_MEMORY_LIMIT = 2 * 1024**3
 
 # --- the command ------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,8 +65,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "docs/security.md)")
 
 
-def run(args: argparse.Namespace) -> int:
+def _check_memory(sc: Scenario, args: argparse.Namespace, runs: int) -> None:
+    """Refuse, before anything runs, a track buffer beyond :data:`TRAJECTORY_MEMORY_LIMIT`."""
+    shape = trajectory_shape(sc, args.episodes, args.trajectories, args.trajectory_stride)
+    K, L, N, F = shape
+    need = 4 * K * L * N * F * runs
+    if need > TRAJECTORY_MEMORY_LIMIT:
+        raise UserError(
+            f"--trajectories {args.trajectories} would hold {need / 1024**3:.1f} GiB of tracks, "
+            f"more than the {TRAJECTORY_MEMORY_LIMIT / 1024**3:g} GiB allowed ({K} episodes x "
+            f"{L} points for the step limit of {sc.max_steps} steps (t_episode / dt) at "
+            f"--trajectory-stride {args.trajectory_stride} x {N} aircraft x {F} fields x {runs} "
+            "runs); lower --trajectories (0: none) or raise --trajectory-stride"
+        )
 
+
+def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
     if args.batch < 1:
@@ -81,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         seeds = eval_seeds(args.seed, args.episodes)
     except ValueError as exc:
         raise UserError(f"--seed/--episodes: {exc}") from None
+    _check_memory(sc, args, 1 if kind == "baseline" else 2)
     out_dir = Path(args.out) if args.out is not None else None
     if out_dir is not None:
         try:

@@ -155,6 +155,15 @@ def policy_controllers(scenario: Scenario, controller: Controller) -> dict[int, 
     return {i: controller for i, ac in enumerate(scenario.aircraft) if ac.control == "learn"}
 
 
+def trajectory_shape(scenario: Scenario, n: int, record: int,
+                     record_stride: int) -> tuple[int, int, int, int]:
+    """Shape (K, L, N, F) of the float32 track buffer :func:`run_batched` allocates for ``n``
+    episodes recording the first ``record`` every ``record_stride`` steps: L is sized by the
+    scenario's step limit (``max_steps // record_stride + 2``), not by how long episodes last."""
+    return (min(record, n), scenario.max_steps // record_stride + 2, len(scenario.aircraft),
+            len(TRAJECTORY_FIELDS))
+
+
 def run_batched(
     scenario: Scenario,
     seeds: np.ndarray | Sequence[int],
@@ -195,9 +204,9 @@ def run_batched(
     outcome = np.zeros((n, N), dtype=np.int8)
     steps_out = np.zeros(n, dtype=np.int64)
     acc = np.zeros((n, N, n_acc))
-    K = min(record, n)
-    L = scenario.max_steps // record_stride + 2
-    traj = np.full((K, L, N, len(TRAJECTORY_FIELDS)), np.nan, dtype=np.float32) if K else None
+    shape = trajectory_shape(scenario, n, record, record_stride)
+    K = shape[0]
+    traj = np.full(shape, np.nan, dtype=np.float32) if K else None
     if n == 0:
         return EpisodeResults(scenario, seeds, outcome, steps_out, acc, traj, record_stride)
     M = min(batch, n)
