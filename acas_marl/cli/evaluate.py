@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
 import shlex
 import sys
-from pathlib import Path
 from typing import Any
 
 from acas_marl.errors import UserError
@@ -21,7 +20,12 @@ from acas_marl.evaluation.engine import (
     run_batched,
     trajectory_shape,
 )
-from acas_marl.evaluation.files import write_episodes_csv, write_trajectories
+from acas_marl.evaluation.files import (
+    ResultDirectory,
+    write_episodes_csv,
+    write_summary,
+    write_trajectories,
+)
 from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
 from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
@@ -44,7 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default 0)")
     parser.add_argument("--out", default=None,
                         help="output directory for summary.json, episodes.csv and "
-                             "trajectories.npz (default: print only)")
+                             "trajectories.npz, put in place all at once when the run ends "
+                             "(default: print only)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results already in --out (default: refuse them)")
     parser.add_argument("--scenario", default=None,
                         help="scenario name or YAML path (default: the scenario.yaml beside the "
                              "policy if there is one, else paper)")
@@ -81,6 +88,11 @@ def _check_memory(sc: Scenario, args: argparse.Namespace, runs: int) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    with contextlib.ExitStack() as stack:
+        return _run(args, stack)
+
+
+def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     if args.episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
     if args.batch < 1:
@@ -100,12 +112,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"--seed/--episodes: {exc}") from None
     _check_memory(sc, args, 1 if kind == "baseline" else 2)
-    out_dir = Path(args.out) if args.out is not None else None
-    if out_dir is not None:
-        try:
-            out_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise UserError(f"--out {args.out}: cannot create the directory ({exc})") from None
+    out = None  # locked, checked and staged before the run: no surprise at its end
+    if args.out is not None:
+        out = stack.enter_context(ResultDirectory(args.out, overwrite=args.overwrite))
     runs: dict[str, dict[int, Controller]] = {}
     if kind == "baseline":
         policy_name = "baseline"
@@ -166,17 +175,29 @@ def run(args: argparse.Namespace) -> int:
     print(format_report(summary))
     if "per_aircraft" in summary:
         print(format_per_aircraft(summary["per_aircraft"]))
-    if out_dir is not None:
-        written = {k: results[k] for k in ("policy", "baseline")}
-        if kind == "baseline":
-            written = {"baseline": results["baseline"]}
-        with open(out_dir / "summary.json", "w") as f:
-            json.dump(summary, f, indent=2, allow_nan=False)
-            f.write("\n")
-        write_episodes_csv(out_dir / "episodes.csv", written)
-        if args.trajectories > 0:
-            write_trajectories(out_dir / "trajectories.npz", written)
-        print(f"\nwrote {out_dir / 'summary.json'}, episodes.csv"
-              + (", trajectories.npz" if args.trajectories > 0 else ""))
+    if out is not None:
+        _write(out, summary, results, kind, args)
     return 0
 
+
+def _write(out: ResultDirectory, summary: dict[str, Any], results: dict[str, EpisodeResults],
+           kind: str, args: argparse.Namespace) -> None:
+    """The result files into the staging folder, summary.json last, then all in place."""
+    written = {k: results[k] for k in ("policy", "baseline")}
+    if kind == "baseline":
+        written = {"baseline": results["baseline"]}
+    assert out.staging is not None
+    names = ["episodes.csv"] + (["trajectories.npz"] if args.trajectories > 0 else [])
+    try:
+        write_episodes_csv(out.staging / "episodes.csv", written)
+        if args.trajectories > 0:
+            write_trajectories(out.staging / "trajectories.npz", written)
+        write_summary(out.staging / "summary.json", summary)
+    except OSError as exc:
+        raise UserError(f"--out {args.out}: cannot write the results "
+                        f"({exc.strerror or exc}); nothing was changed there") from None
+    out.commit()
+    gone = [n for n in out.replaced if n not in names and n != "summary.json"]
+    note = (" (replacing the earlier results" + (f"; removed: {', '.join(gone)}" if gone else "")
+            + ")") if out.replaced else ""
+    print(f"\nwrote {args.out}: {', '.join(names)}, summary.json{note}")
