@@ -1,6 +1,7 @@
 """Result files of ``acas-marl evaluate --out``: ``episodes.csv`` (one row per episode and run),
-``trajectories.npz`` (the recorded tracks) and ``summary.json``, and :class:`ResultDirectory`,
-which puts them in place all at once.
+``trajectories.npz`` (the recorded tracks) and ``summary.json``; :class:`ResultDirectory`,
+which puts them in place all at once; and the CSV readers of ``acas-marl plot``, which answer a
+cut or corrupt file with one :class:`~acas_marl.errors.UserError` naming its line.
 
 A result directory is written whole or not at all: the files go into a staging directory beside
 ``--out`` (same filesystem), which then takes the place of ``--out`` in one rename (Linux
@@ -126,6 +127,87 @@ def write_trajectories(path: Path, runs: Mapping[str, EpisodeResults]) -> None:
     np.savez_compressed(path, **arrays)
 
 
+
+
+# --- the readers (acas-marl plot) -------------------------------------------------------------
+def read_csv(path: Path, needed: tuple[str, ...], what: str) -> tuple[list[str], list[list[str]],
+                                                                         list[int]]:
+    """Header, rows and their line numbers of a CSV that must have the columns ``needed``.
+
+    Raises:
+        UserError: unreadable, not text, no header, a missing column, or a row whose number
+            of fields is not the header's (a file cut short or corrupt), named by its line.
+    """
+    rows: list[list[str]] = []
+    lines: list[int] = []
+    try:
+        with open(path, newline="") as f:
+            reader = csv.reader(f)
+            try:
+                header = next(reader, None)
+                if header is None:
+                    raise UserError(f"{path} is empty; not {what}")
+                missing = [c for c in needed if c not in header]
+                if missing:
+                    raise UserError(f"{path}: not {what} (no {missing[0]!r} column)")
+                for row in reader:
+                    if not row:
+                        continue
+                    if len(row) != len(header):
+                        raise UserError(
+                            f"{path} line {reader.line_num}: {len(row)} fields where the header "
+                            f"has {len(header)} (the file is cut short or corrupt)")
+                    rows.append(row)
+                    lines.append(reader.line_num)
+            except csv.Error as exc:
+                raise UserError(f"{path} line {reader.line_num}: not CSV ({exc})") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text file; not {what}") from None
+    return header, rows, lines
+
+
+def number_column(path: Path, column: str, values: list[str], lines: list[int]) -> np.ndarray:
+    """The ``values`` of a CSV column as floats; UserError naming the first line that is not a
+    number (``lines``: the line of each value)."""
+    try:
+        return np.asarray(values, dtype=np.float64)
+    except ValueError:
+        for v, line in zip(values, lines, strict=True):
+            try:
+                float(v)
+            except ValueError:
+                raise UserError(f"{path} line {line}: {column} = {v[:40]!r} is not a "
+                                "number") from None
+        raise  # pragma: no cover
+
+
+def read_episodes(path: Path) -> dict[str, dict[str, np.ndarray]]:
+    """episodes.csv as ``{run: {column: array}}`` (numbers as float, outcome as str).
+
+    Raises:
+        UserError: the file is not a complete episodes.csv (:func:`read_csv`), or a number
+            column holds something else.
+    """
+    header, rows, lines = read_csv(path, CSV_FIELDS, "an episodes.csv (acas-marl evaluate)")
+    ir = header.index("run")
+    runs: dict[str, tuple[list[list[str]], list[int]]] = {}
+    for row, line in zip(rows, lines, strict=True):
+        got = runs.setdefault(row[ir], ([], []))
+        got[0].append(row)
+        got[1].append(line)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for run, (r, ln) in runs.items():
+        conv: dict[str, np.ndarray] = {}
+        for j, k in enumerate(header):
+            v = [row[j] for row in r]
+            if k == "run" or k.endswith("outcome"):
+                conv[k] = np.asarray(v)
+            else:
+                conv[k] = number_column(path, k, v, ln)
+        out[run] = conv
+    return out
 
 
 def write_summary(path: Path, summary: Mapping[str, Any]) -> None:

@@ -19,8 +19,8 @@ Matplotlib runs on its Agg backend: no display needed.
 
 from __future__ import annotations
 
-import csv
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +28,7 @@ import numpy as np
 
 from acas_marl.errors import UserError
 from acas_marl.evaluation.engine import d_safe, primary_aircraft
+from acas_marl.evaluation.files import number_column, read_csv, read_episodes
 from acas_marl.run_record import SCENARIO, RunDirectory, scenario_for
 from acas_marl.sim.core import r_d_cpa, r_d_dev, r_d_goal, r_phi_goal
 from acas_marl.sim.outcome import FINAL, Outcome
@@ -47,25 +48,70 @@ def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.
     return fig, axes
 
 
-def read_episodes(path: Path) -> dict[str, dict[str, np.ndarray]]:
-    """episodes.csv as ``{run: {column: array}}`` (numbers as float, outcome as str)."""
-    runs: dict[str, dict[str, list[str]]] = {}
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        for row in reader:
-            cols = runs.setdefault(row["run"], {k: [] for k in row})
-            for k, v in row.items():
-                cols[k].append(v)
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for run, cols in runs.items():
-        conv: dict[str, np.ndarray] = {}
-        for k, v in cols.items():
-            if k == "run" or k.endswith("outcome"):
-                conv[k] = np.asarray(v)
-            else:
-                conv[k] = np.asarray(v, dtype=np.float64)
-        out[run] = conv
-    return out
+def _one_line(exc: BaseException, limit: int = 120) -> str:
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def read_evaluations(path: Path) -> list[dict[str, str]]:
+    """evaluations.csv of a training run, one dict per evaluation (numbers checked).
+
+    Raises:
+        UserError: not a complete evaluations.csv, or a number column holds something else.
+    """
+    needed = ("timesteps", "mean_reward", "std_reward", "mean_length")
+    header, rows, lines = read_csv(path, needed, "an evaluations.csv (acas-marl train)")
+    for j, k in enumerate(header):
+        if k in needed or k in _OUTCOME_COLOURS:
+            number_column(path, k, [row[j] for row in rows], lines)
+    return [dict(zip(header, row, strict=True)) for row in rows]
+
+
+def read_trajectories(path: Path, n_aircraft: int) -> dict[str, np.ndarray]:
+    """trajectories.npz as ``{key: array}``, checked against what the figures read.
+
+    Args:
+        path: the file.
+        n_aircraft: the aircraft of the scenario the figures draw.
+
+    Raises:
+        UserError: not a readable .npz (cut short, garbage, pickled objects), or its arrays do
+            not fit together or the scenario.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            traj = {k: npz[k] for k in npz.files}
+    except Exception as exc:  # numpy raises OSError, ValueError, BadZipFile, zlib.error, ...
+        raise UserError(f"{path}: not a readable trajectories.npz ({_one_line(exc)})") from None
+    bad = f"{path}: not a trajectories.npz of acas-marl evaluate"
+    missing = [k for k in ("fields", "agents", "primary") if k not in traj]
+    if missing:
+        raise UserError(f"{bad} (no {missing[0]!r} array)")
+    fields = [str(f) for f in np.atleast_1d(traj["fields"])]
+    need = [f for f in ("t", "x", "y", "d_cpa", "v_closing") if f not in fields]
+    if need:
+        raise UserError(f"{bad} (no {need[0]!r} field)")
+    for key in ("primary", "d_safe", "r_nmac"):
+        if key in traj and (traj[key].shape != () or not np.issubdtype(traj[key].dtype,
+                                                                        np.number)):
+            raise UserError(f"{bad} ({key!r} is not a number)")
+    for run in ("policy", "baseline"):
+        if run not in traj:
+            continue
+        data, outcome = traj[run], traj.get(f"{run}_outcome")
+        if data.ndim != 4 or not np.issubdtype(data.dtype, np.number) \
+                or data.shape[3] != len(fields):
+            raise UserError(f"{bad} ({run!r} is {data.dtype} {data.shape}, not "
+                            f"(episodes, points, aircraft, {len(fields)}) numbers)")
+        if outcome is None or outcome.shape != data.shape[:1] + data.shape[2:3] \
+                or not np.issubdtype(outcome.dtype, np.integer):
+            raise UserError(f"{bad} ({run}_outcome does not match {run!r})")
+        if data.shape[2] != n_aircraft or len(np.atleast_1d(traj["agents"])) != n_aircraft:
+            raise UserError(f"{path}: its tracks have {data.shape[2]} aircraft, the scenario "
+                            f"{n_aircraft}; give the evaluation's scenario with --scenario")
+    if not 0 <= int(traj["primary"]) < n_aircraft:
+        raise UserError(f"{bad} (primary aircraft {int(traj['primary'])} of {n_aircraft})")
+    return traj
 
 
 def _airspace(ax: Any, scenario: Any, colours: dict[int, str] | None = None) -> None:
@@ -228,8 +274,7 @@ def plot_mission(episodes: dict[str, dict[str, np.ndarray]], path: Path, dpi: in
 
 def plot_training(evals: Path, path: Path, dpi: int) -> Path:
     """Fig. 6: the periodic evaluation of a training run (evaluations.csv)."""
-    with open(evals, newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = read_evaluations(evals)
     if not rows:
         raise UserError(f"{evals} has no evaluations yet")
     t = np.array([float(r["timesteps"]) for r in rows])
@@ -315,29 +360,63 @@ def plot_reward_components(scenario: Any, path: Path, dpi: int) -> Path:
     return path
 
 
-def _scenario_for(directory: Path, arg: str | None) -> Any:
+def _read_summary(directory: Path) -> dict[str, Any] | None:
+    """The directory's summary.json, or None when there is none.
+
+    Raises:
+        UserError: it is there but not a JSON object.
+    """
+    summary = directory / "summary.json"
+    if not summary.is_file():
+        return None
+    try:
+        data = json.loads(summary.read_text())
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
+        raise UserError(f"{summary}: not a readable evaluation summary "
+                        f"({_one_line(exc)})") from None
+    if not isinstance(data, dict):
+        raise UserError(f"{summary}: not an evaluation summary (not a JSON object)")
+    return data
+
+
+def _scenario_for(directory: Path, arg: str | None, summary: dict[str, Any] | None) -> Any:
     """The scenario of an evaluation or run directory: ``--scenario`` when given, else the one
     its ``summary.json`` names, else the run's own (:class:`acas_marl.run_record.RunDirectory`),
     else the paper's."""
     if arg is not None:
         return scenario_for(arg)[0]
-    summary = directory / "summary.json"
-    if summary.is_file():
-        try:
-            named = json.loads(summary.read_text()).get("scenario_arg")
-        except (OSError, ValueError, AttributeError) as exc:
-            raise UserError(f"{summary}: not a readable evaluation summary ({exc})") from None
-        if isinstance(named, str):
-            return scenario_for(named)[0]
+    named = summary.get("scenario_arg") if summary is not None else None
+    if isinstance(named, str):
+        return scenario_for(named)[0]
     record = RunDirectory(directory)
     if record.is_run or record.file(SCENARIO).is_file():
         return record.scenario()
     return scenario_for(None)[0]
 
 
+def _check_counts(path: Path, episodes: dict[str, dict[str, np.ndarray]],
+                  summary: dict[str, Any] | None) -> None:
+    """Every run of episodes.csv has the episodes summary.json counts: files of one result."""
+    if not episodes:
+        raise UserError(f"{path} has no episodes")
+    n = summary.get("episodes") if summary is not None else None
+    if not isinstance(n, int) or isinstance(n, bool):
+        return
+    for run, cols in episodes.items():
+        if len(cols["run"]) != n:
+            raise UserError(f"{path} has {len(cols['run'])} episodes of run {run!r} where "
+                            f"summary.json counts {n}: the files are not of one evaluation "
+                            "(cut short, or mixed from two)")
+
+
 def make_plots(directory: Path, out: Path, scenario_arg: str | None = None,
                dpi: int = 120) -> list[Path]:
-    """Every figure the files in ``directory`` allow; returns the PNGs written."""
+    """Every figure the files in ``directory`` allow; returns the PNGs written.
+
+    Raises:
+        UserError: nothing to plot, an input file that is corrupt or does not fit the others,
+            or an ``out`` that cannot be written.
+    """
     written: list[Path] = []
     episodes_csv = directory / "episodes.csv"
     traj_npz = directory / "trajectories.npz"
@@ -347,20 +426,27 @@ def make_plots(directory: Path, out: Path, scenario_arg: str | None = None,
             f"{directory}: neither episodes.csv (acas-marl evaluate --out) nor evaluations.csv "
             "(acas-marl train) is there; nothing to plot"
         )
-    out.mkdir(parents=True, exist_ok=True)
-    scenario = _scenario_for(directory, scenario_arg)
-    traj = None
-    if traj_npz.is_file():
-        traj = dict(np.load(traj_npz, allow_pickle=False))
+    summary = _read_summary(directory)
+    scenario = _scenario_for(directory, scenario_arg, summary)
+    episodes = None
+    if episodes_csv.is_file():  # every input read and checked before the first figure
+        episodes = read_episodes(episodes_csv)
+        _check_counts(episodes_csv, episodes, summary)
+    traj = read_trajectories(traj_npz, len(scenario.aircraft)) if traj_npz.is_file() else None
+    if evals.is_file():
+        read_evaluations(evals)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot create it ({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UserError(f"--out {out}: the directory is not writable")
+    if traj is not None:
         for run in ("policy", "baseline"):
             if run in traj:
                 png = out / f"trajectories_{run}.png"
                 written.append(plot_trajectories(traj, run, scenario, png, dpi))
-    if episodes_csv.is_file():
-        episodes = read_episodes(episodes_csv)
-        if not episodes:
-            raise UserError(f"{episodes_csv} has no episodes")
-
+    if episodes is not None:
         i0 = primary_aircraft(scenario)
         ds = d_safe(scenario, i0)
         r_nmac = sum(sorted(a.r_collision for a in scenario.aircraft)[:2])
