@@ -41,6 +41,8 @@ import numpy as np
 from acas_marl.envs.single_agent import ENV_ID
 from acas_marl.errors import UserError
 from acas_marl.run_record import (
+    CONFIG,
+    STATE,
     RunDirectory,
     package_versions,
     save_model_atomic,
@@ -218,9 +220,105 @@ def _command_line() -> str:
     return shlex.join([prog, *sys.argv[1:]])
 
 
-def _resume(args: argparse.Namespace) -> int:
+def _resume_config(record: RunDirectory, args: argparse.Namespace) -> dict[str, Any]:
+    """The run's ``config.json`` with the options of ``--resume`` applied, every field that
+    resuming reads checked (UserError naming the file and the field)."""
+    config = record.config()
+    where = str(record.file(CONFIG))
+    settings = dict(config)
+    for name in ("steps", "eval_freq", "eval_episodes", "checkpoint_freq"):
+        if getattr(args, name) is not None:
+            _positive("--" + name.replace("_", "-"), getattr(args, name))
+            settings[name] = getattr(args, name)
+    for name in ("steps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"):
+        _positive_int(settings.get(name), f"{where}: {name}")
+    seed = config.get("seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < TRAIN_SEED_LIMIT:
+        raise UserError(f"{where}: seed must be an integer in [0, {TRAIN_SEED_LIMIT}), got "
+                        f"{seed!r}")
+    hp = config.get("hyperparams")
+    if not isinstance(hp, dict):
+        raise UserError(f"{where}: hyperparams must be a mapping, got {type(hp).__name__}")
+    gamma = hp.get("gamma", 0.99)
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)):
+        raise UserError(f"{where}: hyperparams.gamma must be a number, got {gamma!r}")
+    if config.get("vec") not in ("dummy", "batched"):
+        raise UserError(f"{where}: vec must be 'dummy' or 'batched', got {config.get('vec')!r}")
+    if config.get("timeout", "bootstrap") not in TIMEOUT_MODES:
+        raise UserError(f"{where}: timeout must be one of {list(TIMEOUT_MODES)}, got "
+                        f"{config.get('timeout')!r}")
+    if not isinstance(config.get("normalize_reward", False), bool):
+        raise UserError(f"{where}: normalize_reward must be true or false, got "
+                        f"{config.get('normalize_reward')!r}")
+    settings["normalize_reward"] = config.get("normalize_reward", False)
+    return settings
+
+
+def _resume_state(record: RunDirectory) -> dict[str, Any]:
+    """The run's ``state.json``, the fields training continues from checked."""
+    state = record.state()
+    where = str(record.file(STATE))
+
+    def count(key: str, value: Any, none: bool = False) -> None:
+        if value is None and none:
+            return
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise UserError(f"{where}: {key} must be a non-negative integer"
+                            f"{' or null' if none else ''}, got {value!r}")
+
+    count("eval_episodes_done", state.get("eval_episodes_done", 0))
+    count("best_timesteps", state.get("best_timesteps"), none=True)
+    best = state.get("best_mean_reward")
+    if best is not None and (isinstance(best, bool) or not isinstance(best, (int, float))):
+        raise UserError(f"{where}: best_mean_reward must be a number or null, got {best!r}")
+    segments = state.get("segments", [])
+    if not isinstance(segments, list):
+        raise UserError(f"{where}: segments must be a list, got {type(segments).__name__}")
+    for j, seg in enumerate(segments):
+        if not isinstance(seg, dict):
+            raise UserError(f"{where}: segments[{j}] must be a mapping")
+        for key in ("start_timesteps", "end_timesteps"):
+            count(f"segments[{j}].{key}", seg.get(key))
+        wall = seg.get("wall_time_s")
+        if isinstance(wall, bool) or not isinstance(wall, (int, float)) or wall < 0:
+            raise UserError(f"{where}: segments[{j}].wall_time_s must be a number >= 0, got "
+                            f"{wall!r}")
+    state.setdefault("eval_episodes_done", 0)
+    state.setdefault("best_mean_reward", None)
+    state.setdefault("best_timesteps", None)
+    state["segments"] = segments
+    return state
+
+
+def _load_newest(record: RunDirectory, env: Any, config: Mapping[str, Any]) -> tuple[Any, Path]:
+    """The newest checkpoint that loads, and its path; each newer one skipped (cut short by a
+    crash, corrupt, not of this run) is named on stderr with the reason.
+
+    Raises:
+        UserError: no checkpoint, or none loads (with the newest one's reason).
+    """
     from acas_marl.policy_file import load_checkpoint
 
+    ckpts = record.checkpoints()
+    if not ckpts:
+        raise UserError(f"--resume {record.path}: no checkpoint to resume from")
+    skipped: list[tuple[Path, UserError]] = []
+    for ckpt in reversed(ckpts):
+        try:  # no unpickling: docs/security.md
+            model = load_checkpoint(ckpt, env, config, record.path)
+        except UserError as exc:
+            skipped.append((ckpt, exc))
+            continue
+        for bad, why in skipped:
+            print(f"acas-marl train: skipping {bad.relative_to(record.path)}, it does not load: "
+                  f"{why}", file=sys.stderr)
+        return model, ckpt
+    n = len(ckpts)
+    raise UserError(f"--resume {record.path}: no checkpoint loads ({n} tried); the newest: "
+                    f"{skipped[0][1]}")
+
+
+def _resume(args: argparse.Namespace) -> int:
     run_dir: Path = args.resume
     for opt in ("scenario", "hyperparams", "n_envs", "seed", "heading_encoding", "vec", "timeout",
                 "out"):
@@ -230,36 +328,28 @@ def _resume(args: argparse.Namespace) -> int:
     record = RunDirectory(run_dir)
     if not record.is_run:
         raise UserError(f"--resume {run_dir}: not a training run directory (no config.json)")
-    config = record.config()
-    state = record.state()
+    settings = _resume_config(record, args)
+    state = _resume_state(record)
     sc = record.scenario()
-    ckpts = record.checkpoints()
-    if not ckpts:
+    if not record.checkpoints():
         raise UserError(f"--resume {run_dir}: no checkpoint to resume from")
-    ckpt = ckpts[-1]
-    steps = args.steps if args.steps is not None else config["steps"]
-    _positive("--steps", steps)
-    settings = dict(config)
-    for name in ("eval_freq", "eval_episodes", "checkpoint_freq"):
-        if getattr(args, name) is not None:
-            _positive("--" + name.replace("_", "-"), getattr(args, name))
-            settings[name] = getattr(args, name)
-    env = make_train_env(sc, config["n_envs"], config["vec"],
-                         config.get("timeout", "bootstrap"), config.get("normalize_reward", False),
-                         float(config["hyperparams"].get("gamma", 0.99)))
-    model = load_checkpoint(ckpt, env, config, run_dir)  # no unpickling: docs/security.md
+    steps, n_envs, seed = settings["steps"], settings["n_envs"], settings["seed"]
+    env = make_train_env(sc, n_envs, settings["vec"], settings.get("timeout", "bootstrap"),
+                         settings["normalize_reward"],
+                         float(settings["hyperparams"].get("gamma", 0.99)))
+    model, ckpt = _load_newest(record, env, settings)
     done = int(model.num_timesteps)
     if done >= steps:
         print(f"{run_dir}: already trained for {done} >= {steps} steps", file=sys.stderr)
         return 0
     # fresh encounter streams for the resumed segment, still in the training range
-    reseed = int(np.random.SeedSequence([config["seed"], done]).generate_state(1)[0])
-    env.seed(reseed % (TRAIN_SEED_LIMIT - config["n_envs"]))
+    reseed = int(np.random.SeedSequence([seed, done]).generate_state(1)[0])
+    env.seed(reseed % (TRAIN_SEED_LIMIT - n_envs))
     model.set_random_seed(reseed)
     state["timesteps"] = done
     state["resumed_from"] = str(ckpt.relative_to(run_dir))
     print(f"resuming {run_dir} from {ckpt.name} at {done} steps", file=sys.stderr)
-    return _train(model, sc, run_dir, config["seed"], steps, settings, state,
+    return _train(model, sc, run_dir, seed, steps, settings, state,
                   progress=not args.no_progress, reset_num_timesteps=False)
 
 
