@@ -27,8 +27,9 @@ it likes. :func:`load_safe` reads the same file without ``pickle`` or ``cloudpic
 It then rebuilds the SB3 ``ActorCriticPolicy`` (so :class:`acas_marl.evaluation.SB3Controller`
 runs exactly the same arithmetic as after ``PPO.load``) and refuses, with a one-line
 :class:`acas_marl.errors.UserError`, whatever it cannot rebuild. The full ``PPO.load`` is
-:func:`load_trusted`, for files one trusts. :func:`load_checkpoint` resumes training from a
-checkpoint in the same way, with a PPO built from the run's recorded hyperparameters.
+:func:`load_trusted`, for files one trusts.
+:func:`acas_marl.training.checkpoint.load_checkpoint` resumes training from a checkpoint in the
+same way, with a PPO built from the run's recorded hyperparameters.
 """
 
 from __future__ import annotations
@@ -45,13 +46,10 @@ from acas_marl.policy_zip import (
     ACTOR_CRITIC,
     SAFE_ALGORITHMS,
     PolicyInfo,
-    algorithm_of,
     describe,
-    load_tensors,
     one_line,
     open_zip,
     policy_kwargs,
-    read_data,
     space_kind,
     state_dict,
 )
@@ -198,53 +196,3 @@ def load_trusted(path: str | Path) -> Any:
         raise UserError(f"policy file {str(p)!r} is not a loadable Stable-Baselines3 "
                         f"{info.algorithm} model ({one_line(f'{type(exc).__name__}: {exc}', 160)})"
                         ) from None
-
-
-def load_checkpoint(path: str | Path, env: Any, config: Mapping[str, Any],
-                    run_dir: Path) -> Any:
-    """A PPO that continues a run from its checkpoint ``path``, without unpickling.
-
-    The PPO is built as ``acas-marl train`` built it (``MlpPolicy``, the hyperparameters and
-    seed of the run's ``config.json``, ``RUN/tb``); the checkpoint gives the policy weights
-    and optimizer state (``torch.load(weights_only=True)``) and, from its plain JSON, the
-    timestep, update and episode counters. What ``PPO.load`` would also restore is either
-    reset by ``learn`` anyway (last observation, episode starts) or only logged (the window of
-    recent episode rewards, which restarts empty).
-
-    Raises:
-        UserError: the checkpoint is not a PPO zip of plain tensors that fits the run.
-    """
-    from stable_baselines3 import PPO
-
-    from acas_marl.training.hyperparams import ppo_kwargs
-
-    p = Path(path)
-    where = f"checkpoint {str(p)!r}"
-    data = read_data(p)
-    if algorithm_of(data) != "PPO":
-        raise UserError(f"{where} is not a PPO model")
-    counters: dict[str, int] = {}
-    for key in ("num_timesteps", "_n_updates", "_episode_num"):
-        value = data.get(key, 0)
-        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-            raise UserError(f"{where}: {key} is not a non-negative integer")
-        counters[key] = value
-    hp = config.get("hyperparams") or {}
-    if not isinstance(hp, Mapping):
-        raise UserError(f"{run_dir / 'config.json'}: hyperparams is not a mapping")
-    model = PPO("MlpPolicy", env, seed=config.get("seed"), device="cpu",
-                tensorboard_log=str(run_dir / "tb"),
-                **ppo_kwargs(hp, f"{run_dir / 'config.json'}: hyperparams"))
-    with open_zip(p) as archive:
-        state = state_dict(archive, p)
-        optimizer = load_tensors(archive, p, "policy.optimizer.pth")
-    try:
-        model.policy.load_state_dict(state, strict=True)
-        model.policy.optimizer.load_state_dict(optimizer)
-    except (RuntimeError, ValueError, KeyError, TypeError) as exc:
-        raise UserError(f"{where} does not fit the run's policy "
-                        f"({one_line(f'{type(exc).__name__}: {exc}', 160)})") from None
-    model.num_timesteps = counters["num_timesteps"]
-    model._n_updates = counters["_n_updates"]
-    model._episode_num = counters["_episode_num"]
-    return model

@@ -346,7 +346,8 @@ def test_resume_does_not_unpickle_and_matches_ppo_load(
     through PPO.load from the clean checkpoint: same weights, optimizer state and counters."""
     from stable_baselines3 import PPO
 
-    import acas_marl.policy_file as policy_file
+    import acas_marl.policy_zip as policy_file
+    import acas_marl.training.trainer as trainer
 
     safe_run, ref_run = tmp_path / "safe", tmp_path / "ref"
     assert _train(["--steps", "256", "--eval-freq", "256", "--eval-episodes", "1",
@@ -361,7 +362,7 @@ def test_resume_does_not_unpickle_and_matches_ppo_load(
     resume = ["--steps", "512", "--no-progress", "--resume"]
     assert _train([*resume, str(safe_run)]) == 0
     assert not marker.exists()
-    monkeypatch.setattr(policy_file, "load_checkpoint",
+    monkeypatch.setattr(trainer, "load_checkpoint",
                         lambda path, env, config, run_dir: PPO.load(path, env=env, device="cpu"))
     assert _train([*resume, str(ref_run)]) == 0
     for entry in ("policy.pth", "policy.optimizer.pth"):

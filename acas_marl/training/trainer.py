@@ -51,6 +51,7 @@ from acas_marl.run_record import (
 from acas_marl.seeding import TRAIN_SEED_LIMIT
 from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import apply_env_kwargs, resolve_scenario
+from acas_marl.training.checkpoint import load_checkpoint
 from acas_marl.training.envs import make_train_env
 from acas_marl.training.hyperparams import (
     DEFAULT_CHECKPOINT_FREQ,
@@ -297,7 +298,6 @@ def _load_newest(record: RunDirectory, env: Any, config: Mapping[str, Any]) -> t
     Raises:
         UserError: no checkpoint, or none loads (with the newest one's reason).
     """
-    from acas_marl.policy_file import load_checkpoint
 
     ckpts = record.checkpoints()
     if not ckpts:
