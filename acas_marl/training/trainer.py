@@ -127,9 +127,16 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _default_run_dir(sc: Scenario, seed: int) -> Path:
+    """``runs/<scenario>-<YYYYmmdd-HHMMSS>-s<seed>``, with ``-2``, ``-3``, ... appended when
+    a run of the same scenario and seed started in the same second."""
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     name = re.sub(r"[^A-Za-z0-9_.-]+", "_", sc.name) or "scenario"
-    return Path("runs") / f"{name}-{stamp}-s{seed}"
+    base = Path("runs") / f"{name}-{stamp}-s{seed}"
+    path, k = base, 1
+    while path.exists():
+        k += 1
+        path = base.with_name(f"{base.name}-{k}")
+    return path
 
 
 def run(args: argparse.Namespace) -> int:
