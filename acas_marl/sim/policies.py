@@ -5,18 +5,40 @@ thousands): :meth:`Policy.act` takes the aircraft's observations, shape (B, obs_
 outputs (``acas_marl.sim.core.OUTPUT_FIELDS`` -> arrays of shape (B,), SI units, angles in degrees),
 and returns actions of shape (B,) in [-1, 1] (the fraction of the lateral-acceleration limit).
 
-Write a new one by subclassing :class:`Policy`; a scenario names it as ``module:Class``.
+Write a new one by subclassing :class:`Policy`. A scenario's ``control`` names it by:
+
+- a short name of :data:`POLICIES` (acas_marl's own: ``straight``, ``fly_to_goal``);
+- the name of an entry point in the group ``acas_marl.policies`` of a package you installed
+  (``[project.entry-points."acas_marl.policies"] my_avoider = "my_pkg.avoid:MyAvoider"``),
+  loaded only when a scenario names it;
+- an import path ``module:Class``, which imports ``module`` and so runs its code: only with
+  explicit trust (``load_scenario(path, trust=True)``, or ``ACAS_MARL_TRUST_CODE=1`` in the
+  environment, which the CLI honours), or when ``module`` is already imported in this process
+  (nothing new runs then). Otherwise :func:`policy_class` raises :class:`UntrustedCodeError`.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import os
+import sys
 from collections.abc import Mapping
+from importlib import metadata
 
 import numpy as np
 
-from acas_marl.errors import UserError
+from acas_marl.errors import ScenarioError, UserError
 from acas_marl.sim.scenario import AircraftSpec, Scenario
+
+#: Entry-point group of the scripted policies that installed packages provide.
+ENTRY_POINT_GROUP = "acas_marl.policies"
+#: ``ACAS_MARL_TRUST_CODE=1`` trusts ``module:Class`` controls where no ``trust`` is passed.
+TRUST_ENV = "ACAS_MARL_TRUST_CODE"
+
+
+class UntrustedCodeError(ScenarioError):
+    """A ``module:Class`` control would import a module, and code was not trusted."""
 
 
 class Policy:
@@ -73,26 +95,91 @@ class FlyToGoal(Policy):
 POLICIES: dict[str, type[Policy]] = {"straight": StraightFlight, "fly_to_goal": FlyToGoal}
 
 
-def policy_class(name: str) -> type[Policy]:
-    """The class named by a short name or an import path ``module:Class``."""
+def code_trusted(trust: bool | None = None) -> bool:
+    """``trust``, or where it is None whether ``ACAS_MARL_TRUST_CODE=1`` is set."""
+    return os.environ.get(TRUST_ENV, "") == "1" if trust is None else bool(trust)
+
+
+def installed_policies() -> dict[str, metadata.EntryPoint]:
+    """Entry points of the group ``acas_marl.policies``, by name (none of them loaded)."""
+    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def _checked(name: str, cls: object) -> type[Policy]:
+    if not (isinstance(cls, type) and issubclass(cls, Policy)):
+        raise ValueError(f"policy {name!r} is not a subclass of acas_marl.sim.policies.Policy")
+    return cls
+
+
+def _findable(module_name: str) -> bool:
+    """Whether ``module_name`` may exist; True where telling would import a parent package."""
+    parent = module_name.rpartition(".")[0]
+    if parent and parent not in sys.modules:
+        return True  # find_spec would import the parent: let trust decide first
+    try:
+        return importlib.util.find_spec(module_name) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def policy_class(name: str, trust: bool | None = None) -> type[Policy]:
+    """The class a ``control`` names: a short name of :data:`POLICIES`, an installed entry
+    point of the group ``acas_marl.policies``, or an import path ``module:Class``.
+
+    ``module:Class`` imports ``module`` (running its top-level code) only when code is trusted
+    (``trust=True``; with ``trust=None``, ``ACAS_MARL_TRUST_CODE=1``); a module already imported
+    in this process is used as it is, which runs nothing.
+
+    Raises:
+        UntrustedCodeError: ``module:Class`` of a module not imported yet, without trust.
+        ValueError: an unknown name, a missing module or class, or not a :class:`Policy`.
+    """
     if name in POLICIES:
         return POLICIES[name]
     if ":" in name:
         module_name, _, cls_name = name.partition(":")
-        try:
-            module = importlib.import_module(module_name)
-        except ImportError as exc:
-            raise ValueError(
-                f"policy {name!r}: cannot import module {module_name!r} ({exc})"
-            ) from exc
-        cls = getattr(module, cls_name, None)
+        module = sys.modules.get(module_name)
+        if module is None:
+            if not _findable(module_name):  # finding a module runs none of its code
+                raise ValueError(
+                    f"policy {name!r}: cannot import module {module_name!r} (No module named "
+                    f"{module_name!r})"
+                )
+            if not code_trusted(trust):
+                raise UntrustedCodeError(
+                    f"control {name!r} would import the Python module {module_name!r}, which "
+                    "runs its code; a scenario may do that only when you trust it: pass "
+                    f"trust=True (load_scenario(path, trust=True)) or set {TRUST_ENV}=1, or "
+                    f"install the policy as an entry point of the group {ENTRY_POINT_GROUP!r}"
+                )
+            try:
+                module = importlib.import_module(module_name)
+            except ImportError as exc:
+                raise ValueError(
+                    f"policy {name!r}: cannot import module {module_name!r} ({exc})"
+                ) from exc
+            except Exception as exc:  # a bad name, or the trusted module's own code failed
+                raise ValueError(
+                    f"policy {name!r}: importing module {module_name!r} failed "
+                    f"({type(exc).__name__}: {exc})"
+                ) from None
+        cls = vars(module).get(cls_name)  # no module __getattr__: nothing runs
         if cls is None:
             raise ValueError(f"policy {name!r}: module {module_name!r} has no {cls_name!r}")
-        if not (isinstance(cls, type) and issubclass(cls, Policy)):
-            raise ValueError(f"policy {name!r} is not a subclass of acas_marl.sim.policies.Policy")
-        return cls
+        return _checked(name, cls)
+    installed = installed_policies()
+    if name in installed:
+        try:
+            cls = installed[name].load()
+        except Exception as exc:  # the installed package's own code failed
+            raise ValueError(
+                f"policy {name!r}: cannot load entry point {installed[name].value!r} of the "
+                f"group {ENTRY_POINT_GROUP!r} ({type(exc).__name__}: {exc})"
+            ) from None
+        return _checked(name, cls)
     raise ValueError(
-        f"unknown policy {name!r}: use one of {sorted(POLICIES)} or an import path 'module:Class'"
+        f"unknown policy {name!r}: use one of {sorted([*POLICIES, *installed])} or an import "
+        "path 'module:Class'"
     )
 
 
