@@ -145,9 +145,7 @@ class AcasParallelEnv(ParallelEnv):
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
-        sc = resolve_scenario(scenario)
-        if overrides:
-            sc = sc.with_overrides(**overrides)
+        sc = resolve_scenario(scenario, overrides)  # validated after the overrides
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "

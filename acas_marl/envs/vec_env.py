@@ -106,9 +106,7 @@ class BatchedVecEnv(VecEnv):
     ) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise UserError(f"n_envs must be a positive integer, got {n_envs!r}")
-        sc = resolve_scenario(scenario)
-        if overrides:
-            sc = sc.with_overrides(**overrides)
+        sc = resolve_scenario(scenario, overrides)  # validated after the overrides
         agent, scripted = single_learner_policies(sc, agent, "the batched vector env")
         if policies is not None:
             unknown = [a for a in policies if a not in sc.agents or a == agent]

@@ -13,17 +13,21 @@ Units are SI throughout (metres, seconds, m/s, m/s^2); angles are degrees counte
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Literal, NoReturn, get_args
 
 import numpy as np
 
+from acas_marl.errors import ScenarioError
+from acas_marl.sim import limits as lim
+from acas_marl.sim.limits import Fail, check_flag, check_number, check_type, is_int, show
+
 #: Standard gravity (m/s^2), used to express the paper's 4 g lateral-acceleration limit.
-G0 = 9.80665
+G0 = lim.G0
 
 HeadingEncoding = Literal["paper", "sincos"]
 RewardMode = Literal["independent", "shared"]
-
 
 @dataclass(frozen=True)
 class Uniform:
@@ -211,27 +215,60 @@ class Scenario:
         """Return a copy with top-level fields replaced (``dt``, ``t_episode``, ...).
 
         ``max_cycles=N`` (PettingZoo's convention) sets ``t_episode = N * dt``.
+        ``observation``, ``reward`` and ``airspace`` may also be mappings of some of their
+        fields (``observation={"n_intruders": 2}``). The result is checked against the limits
+        every scenario meets (:func:`check_limits`; docs/scenarios.md#limits);
+        :func:`acas_marl.sim.scenario_io.resolve_scenario` adds the checks that involve the
+        whole scenario (starts inside the airspace, controls).
+
+        Raises:
+            ScenarioError: a bad value (one line naming the field and what is expected).
+            UnknownOverrideError: a name that is not a scenario field (also a ``TypeError``).
         """
         overrides = dict(overrides)
-        if "max_cycles" in overrides:
-            n = overrides.pop("max_cycles")
-            if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-                raise ValueError(f"max_cycles must be a positive integer, got {n!r}")
-            dt = float(overrides.get("dt", self.dt))
-            overrides["t_episode"] = n * dt
-        known = {f for f in self.__dataclass_fields__}
-        unknown = sorted(set(overrides) - known)
+        shown = ", ".join(f"{k}={show(v)}" for k, v in overrides.items())
+        where = f"scenario {self.name!r} with overrides ({shown})"
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(overrides) - known - {"max_cycles"})
         if unknown:
-            raise TypeError(
-                f"unknown scenario override(s) {unknown}; valid ones are {sorted(known)}"
+            raise UnknownOverrideError(
+                f"unknown scenario override(s) {unknown}; valid ones are {sorted(known)} "
+                "and max_cycles"
             )
         for key in ("dt", "t_episode"):
             if key in overrides:
                 v = overrides[key]
-                if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                    raise ValueError(f"{key} must be a positive number, got {v!r}")
+                if not (lim.is_number(v) and lim.finite(v) and v > 0):
+                    raise ScenarioError(f"{where}: {key} must be a positive number, got {show(v)}")
                 overrides[key] = float(v)
-        return replace(self, **overrides)
+        if "max_cycles" in overrides:
+            n = overrides.pop("max_cycles")
+            if not is_int(n) or n < 1 or n > lim.MAX_STEPS:
+                raise ScenarioError(
+                    f"{where}: max_cycles must be a positive integer <= {lim.MAX_STEPS}, "
+                    f"got {show(n)}"
+                )
+            overrides["t_episode"] = int(n) * overrides.get("dt", self.dt)
+        for key, cls in (("observation", ObservationParams), ("reward", RewardParams),
+                         ("airspace", Airspace)):
+            value = overrides.get(key)
+            if isinstance(value, Mapping):
+                names = {f.name for f in fields(cls)}
+                bad = sorted(show(k) for k in value if k not in names)
+                if bad:
+                    raise ScenarioError(
+                        f"{where}: {key}: unknown field(s) {bad}; valid: {sorted(names)}"
+                    )
+                overrides[key] = replace(getattr(self, key), **value)
+        if isinstance(overrides.get("aircraft"), list):
+            overrides["aircraft"] = tuple(overrides["aircraft"])
+        sc = replace(self, **overrides)
+
+        def fail(path: str, message: str) -> NoReturn:
+            raise ScenarioError(f"{where}: {path}: {message}")
+
+        check_limits(sc, fail)
+        return sc
 
     def sample_encounter(self, rng: np.random.Generator) -> np.ndarray:
         """Draw initial states, shape ``(n_aircraft, 3)``: x (m), y (m), psi (deg in [0, 360)).
@@ -310,6 +347,126 @@ class Scenario:
             f"and clear of the other aircraft in {RelativeStart.MAX_TRIES} draws; widen or move "
             "the t_cpa, d_cpa and approach_angle ranges"
         )
+
+
+class UnknownOverrideError(ScenarioError, TypeError):
+    """An override that names no scenario field (a ``TypeError`` too, like a bad keyword)."""
+
+
+# --- the limit checks (the limits: acas_marl.sim.limits) -----------------------------------
+def _value(
+    fail: Fail, path: str, v: Any, unit: str, bound: float, low: float | None = None
+) -> None:
+    """A number or a :class:`Uniform` within ``[low, bound]`` (``low`` default ``-bound``)."""
+    lo = -bound if low is None else low
+    if isinstance(v, Uniform):
+        check_number(fail, f"{path}.uniform[0]", v.low, unit, lo, bound)
+        check_number(fail, f"{path}.uniform[1]", v.high, unit, lo, bound)
+        if v.low > v.high:
+            fail(f"{path}.uniform",
+                 f"expected [low, high] with low <= high, found [{v.low!r}, {v.high!r}]")
+    else:
+        check_number(fail, path, v, unit, lo, bound)
+
+
+def _start(fail: Fail, path: str, start: Any, nested: bool = False) -> None:
+    if isinstance(start, StartChoice) and not nested:
+        opts, w = start.options, start.weights
+        if not isinstance(opts, tuple) or not 1 <= len(opts) <= lim.MAX_CHOICES:
+            fail(f"{path}.choice", f"expected a tuple of 1 to {lim.MAX_CHOICES} start states, "
+                 f"found {show(opts)}")
+        for k, o in enumerate(opts):
+            _start(fail, f"{path}.choice[{k}]", o, nested=True)
+        if w is not None:
+            if not isinstance(w, tuple) or len(w) != len(opts):
+                n = len(w) if isinstance(w, tuple) else show(w)
+                fail(f"{path}.weights", f"expected {len(opts)} weights (one per choice), found {n}")
+            for k, x in enumerate(w):
+                check_number(fail, f"{path}.weights[{k}]", x, "", 0.0, 1e300,
+                             "weights are normalised by their sum, which must stay finite")
+            if not math.fsum(w) > 0:
+                fail(f"{path}.weights",
+                     f"expected weights >= 0 with a positive sum, found {list(w)}")
+    elif isinstance(start, StartChoice):
+        fail(path, "expected a start state, found a nested choice")
+    elif isinstance(start, RelativeStart):
+        check_type(fail, f"{path}.relative_to", start.reference, str, "an aircraft name")
+        _value(fail, f"{path}.t_cpa", start.t_cpa, "s", lim.T_CPA_MAX, low=0.0)
+        _value(fail, f"{path}.d_cpa", start.d_cpa, "m", lim.LENGTH_MAX)
+        _value(fail, f"{path}.approach_angle", start.approach_angle, "deg", lim.ANGLE_MAX)
+    elif isinstance(start, StartState):
+        _value(fail, f"{path}.x", start.x, "m", math.inf)
+        _value(fail, f"{path}.y", start.y, "m", math.inf)
+        _value(fail, f"{path}.psi", start.psi, "deg", lim.ANGLE_MAX)
+        check_flag(fail, f"{path}.psi_relative_to_goal", start.psi_relative_to_goal)
+    else:
+        fail(path, f"expected a start state, a choice or a relative start, found {show(start)}")
+
+
+def check_limits(sc: Scenario, fail: Fail) -> None:
+    """Check the type and the limits (:mod:`acas_marl.sim.limits`) of every field of ``sc``;
+    call ``fail(key_path, message)``, which raises, on the first problem.
+
+    :func:`acas_marl.sim.scenario_validate.validate_scenario` runs these first, then the checks
+    across fields (starts and goals inside the airspace, separation, controls).
+    """
+    check_type(fail, "name", sc.name, str, "a string")
+    if not sc.name.strip():
+        fail("name", "expected a non-empty string, found ''")
+    check_type(fail, "description", sc.description, str, "a string")
+    check_type(fail, "airspace", sc.airspace, Airspace, "an airspace")
+    for key in ("width", "height"):
+        check_number(fail, f"airspace.{key}", getattr(sc.airspace, key), "m", lim.AIRSPACE_MIN,
+                     lim.LENGTH_MAX, positive=True)
+    dt, t = sc.dt, sc.t_episode
+    lim.check_steps(fail, dt, t)
+    check_type(fail, "reward", sc.reward, RewardParams, "reward parameters")
+    lim.check_reward(fail, sc.reward)
+    o = sc.observation
+    check_type(fail, "observation", o, ObservationParams, "observation parameters")
+    check_flag(fail, "observation.normalise", o.normalise)
+    encodings = get_args(HeadingEncoding)
+    if o.heading_encoding not in encodings:
+        fail("observation.heading_encoding",
+             f"expected one of {', '.join(encodings)}, found {show(o.heading_encoding)}")
+    k = o.n_intruders
+    if not is_int(k) or k < 1:
+        fail("observation.n_intruders",
+             f"expected an integer >= 1 (intruders observed), found {show(k)}")
+    check_number(fail, "observation.n_intruders", k, high=lim.MAX_INTRUDERS)
+    if sc.reward_mode not in get_args(RewardMode):
+        fail("reward_mode", f"expected one of {', '.join(get_args(RewardMode))}, found "
+             f"{show(sc.reward_mode)}")
+    if not isinstance(sc.aircraft, tuple) or not 1 <= len(sc.aircraft) <= lim.MAX_AIRCRAFT:
+        fail("aircraft", f"expected a tuple of 1 to {lim.MAX_AIRCRAFT} aircraft, found "
+             f"{show(sc.aircraft)}")
+    for i, ac in enumerate(sc.aircraft):
+        p = f"aircraft[{i}]"
+        check_type(fail, p, ac, AircraftSpec, "an aircraft")
+        check_type(fail, f"{p}.name", ac.name, str, "a string")
+        check_type(fail, f"{p}.control", ac.control, str, "a string")
+        check_number(fail, f"{p}.speed", ac.speed, "m/s", lim.SPEED_MIN, lim.SPEED_MAX,
+                     "1000 m/s is about Mach 3", positive=True)
+        check_number(fail, f"{p}.a_lat_max", ac.a_lat_max, "m/s^2", high=lim.A_LAT_MAX,
+                     why="100 g", positive=True)
+        check_number(fail, f"{p}.r_collision", ac.r_collision, "m", high=lim.LENGTH_MAX,
+                     positive=True)
+        radius = ac.r_collision
+        if ac.goal is not None:
+            g = ac.goal
+            check_type(fail, f"{p}.goal", g, Goal, "a goal or null")
+            check_number(fail, f"{p}.goal.radius", g.radius, "m", high=lim.LENGTH_MAX,
+                         positive=True)
+            check_number(fail, f"{p}.goal.x", g.x, "m")
+            check_number(fail, f"{p}.goal.y", g.y, "m")
+            radius = min(radius, g.radius)
+        _start(fail, f"{p}.start", ac.start)
+        limit = lim.max_dt(ac.speed, ac.a_lat_max, radius)
+        if dt > limit:
+            fail("dt", f"expected at most {limit:.3g} s for {p} {ac.name!r}, found {dt!r}: a "
+                 f"full-rate turn ({ac.a_lat_max:g} m/s^2 at {ac.speed:g} m/s) would bend its "
+                 f"path more than {lim.SAGITTA_FRACTION:g} of its radius ({radius:g} m) from "
+                 "the straight step along which NMAC and goal are tested")
 
 
 def paper() -> Scenario:

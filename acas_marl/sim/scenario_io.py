@@ -17,9 +17,11 @@ was expected. :func:`validate_scenario` applies the same checks to a scenario bu
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import os
+import re
+import sys
+from collections.abc import Mapping
 from dataclasses import fields
 from importlib import resources
 from pathlib import Path
@@ -28,6 +30,8 @@ from typing import Any, cast
 import yaml
 
 from acas_marl.errors import ScenarioError
+from acas_marl.sim.limits import show
+from acas_marl.sim.policies import code_trusted
 from acas_marl.sim.scenario import (
     BUILTIN,
     RelativeStart,
@@ -92,12 +96,32 @@ def _looks_like_path(s: str) -> bool:
 
 
 def load_scenario_text(
-    text: str, source: str = "<string>", default_name: str = "scenario"
+    text: str, source: str = "<string>", default_name: str = "scenario",
+    trust: bool | None = None,
 ) -> Scenario:
-    """Parse and validate a scenario from YAML text; ``source`` names it in messages."""
+    """Parse and validate a scenario from YAML text; ``source`` names it in messages.
+
+    ``trust``: allow ``control: module:Class`` to import its module (which runs its code);
+    None (the default) trusts only when ``ACAS_MARL_TRUST_CODE=1`` is set
+    (:func:`acas_marl.sim.policies.policy_class`).
+    """
     ctx = Context(source)
     try:
         data = yaml.load(text, Loader=LineLoader)  # a SafeLoader subclass: safe
+    except RecursionError:
+        raise ScenarioError(
+            f"{source}: invalid YAML: nested too deeply to read; expected a scenario mapping "
+            "a few levels deep"
+        ) from None
+    except ValueError as exc:  # a constructor's int()/datetime() on a scalar it cannot take
+        digits = re.search(rf"[0-9_]{{{sys.get_int_max_str_digits() or 4300},}}", text)
+        if digits is not None:
+            line = text.count("\n", 0, digits.start()) + 1
+            raise ScenarioError(
+                f"{source}, line {line}: invalid YAML: an integer of more than "
+                f"{sys.get_int_max_str_digits()} digits; expected a number such as 40.0"
+            ) from None
+        raise ScenarioError(f"{source}: invalid YAML: cannot read a value ({exc})") from None
     except DuplicateKeyError as exc:
         raise ScenarioError(
             f"{source}, line {exc.line}: duplicate key {exc.key!r} (first on line {exc.first}); "
@@ -116,14 +140,24 @@ def load_scenario_text(
     if data is None:
         raise ScenarioError(f"{source}: the file is empty; expected a scenario mapping")
     sc = Parser(ctx).scenario(data, default_name)
-    return validate(sc, ctx)
+    return validate(sc, ctx, trust)
 
 
-def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
+def load_scenario(
+    name_or_path: str | os.PathLike[str], trust: bool | None = None
+) -> Scenario:
     """A validated scenario by shipped name (``"paper"``, ``"head_on"``, ...) or YAML path.
 
+    Args:
+        name_or_path: a shipped name, or the path of a YAML file.
+        trust: allow ``control: module:Class`` to import its module, which runs that module's
+            code; only for files you trust. None (the default): trusted only when
+            ``ACAS_MARL_TRUST_CODE=1`` is set. Registered and installed policies
+            (:func:`acas_marl.sim.policies.policy_class`) need no trust.
+
     Raises:
-        ScenarioError: unknown name, missing or unreadable file, or an invalid scenario.
+        ScenarioError: unknown name, missing or unreadable file, an invalid scenario, or a
+            ``module:Class`` control without trust.
     """
     if isinstance(name_or_path, os.PathLike) or _looks_like_path(str(name_or_path)):
         path = Path(name_or_path)
@@ -146,18 +180,19 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
         what = "is a directory" if path.is_dir() else "not found"
         raise ScenarioError(f"{path}: scenario file {what}; expected a YAML file")
     stat = path.stat()
-    return _load_file(str(path), str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    trusted = code_trusted(trust)
+    return _load_file(str(path), str(path.resolve()), stat.st_mtime_ns, stat.st_size, trusted)
 
 
 @functools.lru_cache(maxsize=64)
-def _load_file(source: str, resolved: str, mtime_ns: int, size: int) -> Scenario:
+def _load_file(source: str, resolved: str, mtime_ns: int, size: int, trust: bool) -> Scenario:
     # Scenarios are immutable, so a file unchanged since the last load (same resolved path,
     # modification time and size) gives the same scenario: envs made in a loop parse it once.
     try:
         text = Path(resolved).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{source}: cannot read the scenario file ({exc})") from None
-    return load_scenario_text(text, source=source, default_name=Path(source).stem)
+    return load_scenario_text(text, source=source, default_name=Path(source).stem, trust=trust)
 
 
 # --- dumping: typed scenario -> YAML ----------------------------------------------------------
@@ -278,47 +313,54 @@ def save_scenario(sc: Scenario, path: str | os.PathLike[str]) -> Path:
     return p
 
 
-def resolve_scenario(scenario: Scenario | str | os.PathLike[str] | None) -> Scenario:
-    """A :class:`Scenario` from an object, a built-in or shipped name, or a YAML path.
+def resolve_scenario(
+    scenario: Scenario | str | os.PathLike[str] | None,
+    overrides: Mapping[str, Any] | None = None,
+    trust: bool | None = None,
+) -> Scenario:
+    """A validated :class:`Scenario` from an object, a built-in or shipped name, or a YAML
+    path, with ``overrides`` (``Scenario.with_overrides``: ``dt``, ``max_cycles``, ...) applied.
 
-    A scenario built in Python gets the same checks as a file (``ScenarioError`` otherwise).
+    Every scenario gets the checks a file gets (:func:`validate_scenario`), after its
+    overrides, so ``parallel_env(dt=20.0)`` is refused like ``dt: 20.0`` in a file.
+
+    Raises:
+        ScenarioError: an invalid scenario or override (``UnknownOverrideError``, also a
+            ``TypeError``, for a name that is no scenario field).
     """
     if scenario is None:
-        return paper()
-    if isinstance(scenario, Scenario):
-        return validate_scenario(scenario)
-    if isinstance(scenario, (str, os.PathLike)):
-        return load_scenario(scenario)
-    raise TypeError(f"scenario must be a Scenario, a name or a path, got {type(scenario).__name__}")
+        sc = paper()
+    elif isinstance(scenario, Scenario):
+        sc = scenario if overrides else validate_scenario(scenario, trust=trust)
+    elif isinstance(scenario, (str, os.PathLike)):
+        sc = load_scenario(scenario, trust=trust)
+    else:
+        raise ScenarioError(
+            f"scenario must be a Scenario, a name or a path, found {type(scenario).__name__}"
+        )
+    if not overrides:
+        return sc
+    changed = sc.with_overrides(**overrides)
+    shown = ", ".join(f"{k}={show(v)}" for k, v in overrides.items())
+    return validate_scenario(changed, f"scenario {sc.name!r} with overrides ({shown})", trust)
 
 
 def apply_env_kwargs(sc: Scenario, env_kwargs: Any, where: str = "env_kwargs") -> Scenario:
-    """``sc`` with the fields of a hyperparameter file's ``env_kwargs`` replaced."""
+    """``sc`` with the fields of a hyperparameter file's ``env_kwargs`` replaced, validated
+    like a scenario file (:func:`validate_scenario`); ``where`` names them in messages."""
     if env_kwargs is None:
         return sc
-    if not isinstance(env_kwargs, dict):
-        raise ScenarioError(f"{where} must be a mapping, got {env_kwargs!r}")
-    unknown = sorted(set(env_kwargs) - set(ENV_KWARGS))
+    if not isinstance(env_kwargs, Mapping):
+        raise ScenarioError(f"{where} must be a mapping, got {show(env_kwargs)}")
+    unknown = sorted(show(k) for k in env_kwargs if k not in ENV_KWARGS)
     if unknown:
         raise ScenarioError(f"{where}: unknown key(s) {unknown}; valid: {list(ENV_KWARGS)}")
-    overrides: dict[str, Any] = {}
-    for key, value in env_kwargs.items():
-        if key in ("observation", "reward"):
-            current: Any = getattr(sc, key)
-            if not isinstance(value, dict):
-                raise ScenarioError(f"{where}.{key} must be a mapping of "
-                                f"{type(current).__name__} fields")
-            fields = {f.name for f in dataclasses.fields(current)}
-            bad = sorted(set(value) - fields)
-            if bad:
-                raise ScenarioError(
-                    f"{where}.{key}: unknown field(s) {bad}; valid: {sorted(fields)}"
-                )
-            overrides[key] = dataclasses.replace(current, **value)
-        else:
-            overrides[key] = value
+    for key in ("observation", "reward"):
+        if key in env_kwargs and not isinstance(env_kwargs[key], Mapping):
+            raise ScenarioError(f"{where}.{key} must be a mapping of "
+                                f"{type(getattr(sc, key)).__name__} fields")
     try:
-        return sc.with_overrides(**overrides)
-    except (TypeError, ValueError) as exc:
+        changed = sc.with_overrides(**env_kwargs)
+    except ScenarioError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
-
+    return validate_scenario(changed, f"{where}: scenario {sc.name!r}")

@@ -9,7 +9,6 @@ evaluated: :class:`LineLoader` is a ``yaml.SafeLoader``.
 from __future__ import annotations
 
 import difflib
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import fields
 from typing import Any, NoReturn, get_args
@@ -17,6 +16,7 @@ from typing import Any, NoReturn, get_args
 import yaml
 
 from acas_marl.errors import ScenarioError
+from acas_marl.sim.limits import finite, show
 from acas_marl.sim.scenario import (
     G0,
     AircraftSpec,
@@ -152,20 +152,17 @@ class Context:
     def fail(self, path: str, message: str) -> NoReturn:
         line = self.line_of(path)
         where = self.source if line is None else f"{self.source}, line {line}"
-        raise ScenarioError(f"{where}: {path or '(top level)'}: {message}")
+        shown = path if path.isprintable() else repr(path)  # a key with a newline, say
+        text = f"{where}: {shown or '(top level)'}: {message}"
+        raise ScenarioError(" ".join(text.splitlines()))  # always one line
 
 
 def found(value: Any) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
     if isinstance(value, Mapping):
         return "a mapping"
     if isinstance(value, list):
         return f"a list of {len(value)}"
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+    return show(value)  # null, true/false, a huge integer by its digits, a short repr
 
 
 def suggest(word: str, choices: Iterable[str]) -> str:
@@ -195,12 +192,13 @@ class Parser:
     ) -> dict[str, Any]:
         if not isinstance(data, Mapping):
             self.fail(path, f"expected {what}, found {found(data)}")
-        if isinstance(data, YamlMap):
-            for key, line in data.key_lines.items():
-                self.ctx.lines[self._join(path, str(key))] = line
         for key in data:
             if not isinstance(key, str):
                 self.fail(path, f"keys must be strings, found the key {found(key)}")
+        if isinstance(data, YamlMap):
+            for key, line in data.key_lines.items():
+                self.ctx.lines[self._join(path, key)] = line
+        for key in data:
             if key not in allowed:
                 self.fail(
                     self._join(path, key),
@@ -223,7 +221,7 @@ class Parser:
     def number(self, data: Any, path: str, unit: str = "") -> float:
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             self.fail(path, f"expected a number{unit and f' ({unit})'}, found {found(data)}")
-        if not math.isfinite(data):
+        if not finite(data):  # inf, nan, or an integer too large for a float
             self.fail(path, f"expected a finite number, found {found(data)}")
         return float(data)
 

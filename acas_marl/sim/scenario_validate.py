@@ -1,7 +1,9 @@
 """Scenario files, step 2: the checks that the types cannot make.
 
 :func:`validate_scenario` is the one validation every scenario goes through, whether it was
-read from a file (with the file and line in each message) or built in Python.
+read from a file (with the file and line in each message), built in Python, or changed by
+overrides (:func:`acas_marl.sim.scenario_io.resolve_scenario`); it starts with the limits of
+:func:`acas_marl.sim.scenario.check_limits`, which ``Scenario.with_overrides`` applies too.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from acas_marl.sim.policies import POLICIES, FlyToGoal, policy_class
+from acas_marl.sim.limits import show
+from acas_marl.sim.policies import POLICIES, FlyToGoal, UntrustedCodeError, policy_class
 from acas_marl.sim.scenario import (
     RelativeStart,
     Scenario,
@@ -19,8 +22,9 @@ from acas_marl.sim.scenario import (
     StartState,
     Uniform,
     Value,
+    check_limits,
 )
-from acas_marl.sim.scenario_parse import HEADING_ENCODINGS, REWARD_MODES, Context, suggest
+from acas_marl.sim.scenario_parse import Context, suggest
 
 
 # --- validation of a typed scenario -----------------------------------------------------------
@@ -30,28 +34,6 @@ def _bounds(v: Value) -> tuple[float, float]:
 
 def _value_path(path: str, v: Value) -> str:
     return f"{path}.uniform" if isinstance(v, Uniform) else path
-
-
-def _check_value(ctx: Context, path: str, v: Value, unit: str, low: float | None = None) -> None:
-    if isinstance(v, Uniform):
-        for x in (v.low, v.high):
-            if not math.isfinite(x):
-                ctx.fail(f"{path}.uniform", f"expected finite numbers, found {x!r}")
-        if v.low > v.high:
-            ctx.fail(
-                f"{path}.uniform",
-                f"expected [low, high] with low <= high, found [{v.low!r}, {v.high!r}]",
-            )
-    elif not math.isfinite(v):
-        ctx.fail(path, f"expected a finite number ({unit}), found {v!r}")
-    lo = _bounds(v)[0]
-    if low is not None and lo < low:
-        ctx.fail(_value_path(path, v), f"expected values >= {low!r} ({unit}), found {lo!r}")
-
-
-def _check_positive(ctx: Context, path: str, v: float, unit: str) -> None:
-    if not (math.isfinite(v) and v > 0):
-        ctx.fail(path, f"expected a positive number ({unit}), found {v!r}")
 
 
 def _check_inside(ctx: Context, path: str, v: Value, size: float, axis: str, what: str) -> None:
@@ -80,56 +62,29 @@ def _options(start: StartState | RelativeStart | StartChoice, path: str) -> list
     return [(start, path)]
 
 
-def validate_scenario(scenario: Scenario, source: str | None = None) -> Scenario:
+def validate_scenario(
+    scenario: Scenario, source: str | None = None, trust: bool | None = None
+) -> Scenario:
     """Check a scenario's values; return it unchanged, or raise :class:`ScenarioError`.
 
-    Checks what the types cannot: positive speeds, radii, dt and sizes; ranges with
-    low <= high; goals and whole start ranges inside the airspace; start regions that cannot
-    put two aircraft within the sum of their collision radii; unique names; controls that name
-    ``learn`` or an importable policy; relative starts that name an earlier aircraft and can be
-    drawn. ``source`` names the scenario in messages (default: ``scenario 'NAME'``).
+    First the type and limits of every field (:func:`acas_marl.sim.scenario.check_limits`,
+    docs/scenarios.md#limits), then what involves several fields: ranges with low <= high;
+    goals and whole start ranges inside the airspace; start regions that cannot put two
+    aircraft within the sum of their collision radii; unique names; controls that name
+    ``learn``, a registered policy or an installed entry point (a ``module:Class`` only with
+    ``trust``, :func:`acas_marl.sim.policies.policy_class`); relative starts that name an
+    earlier aircraft and can be drawn. ``source`` names the scenario in messages (default:
+    ``scenario 'NAME'``).
     """
-    ctx = Context(source or f"scenario {scenario.name!r}")
-    return validate(scenario, ctx)
+    ctx = Context(source or f"scenario {show(scenario.name)}")
+    return validate(scenario, ctx, trust)
 
 
-def validate(sc: Scenario, ctx: Context) -> Scenario:
+def validate(sc: Scenario, ctx: Context, trust: bool | None = None) -> Scenario:
+    if not isinstance(sc, Scenario):
+        ctx.fail("", f"expected a Scenario, found {show(sc)}")
+    check_limits(sc, ctx.fail)
     w, h = sc.airspace.width, sc.airspace.height
-    _check_positive(ctx, "airspace.width", w, "m")
-    _check_positive(ctx, "airspace.height", h, "m")
-    _check_positive(ctx, "dt", sc.dt, "s")
-    _check_positive(ctx, "t_episode", sc.t_episode, "s")
-    if sc.dt > sc.t_episode:
-        ctx.fail("dt", f"expected dt <= t_episode = {sc.t_episode!r} s, found {sc.dt!r}")
-    r = sc.reward
-    for key in ("r_goal", "r_collision"):
-        if not math.isfinite(getattr(r, key)):
-            ctx.fail(f"reward.{key}", f"expected a finite number, found {getattr(r, key)!r}")
-    _check_positive(ctx, "reward.d_safe_factor", r.d_safe_factor, "times r_collision")
-    for key in ("k_phi_goal", "k_d_cpa", "k_d_dev", "k_d_goal"):
-        k = getattr(r, key)
-        if not (math.isfinite(k) and k >= 0):
-            ctx.fail(f"reward.{key}", f"expected an exponent >= 0, found {k!r}")
-    if r.d_devmax is not None:
-        _check_positive(ctx, "reward.d_devmax", r.d_devmax, "m, or null for d_goal(0) / 2")
-    o = sc.observation
-    if o.heading_encoding not in HEADING_ENCODINGS:
-        ctx.fail(
-            "observation.heading_encoding",
-            f"expected one of {', '.join(HEADING_ENCODINGS)}, found {o.heading_encoding!r}",
-        )
-    if isinstance(o.n_intruders, bool) or not isinstance(o.n_intruders, int) or o.n_intruders < 1:
-        ctx.fail(
-            "observation.n_intruders",
-            f"expected an integer >= 1 (intruders observed), found {o.n_intruders!r}",
-        )
-    if sc.reward_mode not in REWARD_MODES:
-        ctx.fail(
-            "reward_mode", f"expected one of {', '.join(REWARD_MODES)}, found {sc.reward_mode!r}"
-        )
-    if not sc.aircraft:
-        ctx.fail("aircraft", "expected at least one aircraft, found none")
-
     seen: dict[str, int] = {}
     for i, ac in enumerate(sc.aircraft):
         p = f"aircraft[{i}]"
@@ -142,16 +97,14 @@ def validate(sc: Scenario, ctx: Context) -> Scenario:
                 "expected unique names",
             )
         seen[ac.name] = i
-        _check_positive(ctx, f"{p}.speed", ac.speed, "m/s")
-        _check_positive(ctx, f"{p}.a_lat_max", ac.a_lat_max, "m/s^2")
-        _check_positive(ctx, f"{p}.r_collision", ac.r_collision, "m")
         if ac.goal is not None:
-            _check_positive(ctx, f"{p}.goal.radius", ac.goal.radius, "m")
             _check_inside(ctx, f"{p}.goal.x", ac.goal.x, w, "x", "goal")
             _check_inside(ctx, f"{p}.goal.y", ac.goal.y, h, "y", "goal")
         if ac.control != "learn":
             try:
-                cls = policy_class(ac.control)
+                cls = policy_class(ac.control, trust=trust)
+            except UntrustedCodeError as exc:
+                ctx.fail(f"{p}.control", str(exc))
             except ValueError as exc:
                 hint = "" if ":" in ac.control else suggest(ac.control, ["learn", *POLICIES])
                 ctx.fail(
@@ -165,27 +118,7 @@ def validate(sc: Scenario, ctx: Context) -> Scenario:
                     f"{ac.control!r} flies to a goal, found goal: null; expected a goal",
                 )
         start = ac.start
-        if isinstance(start, StartChoice):
-            if not start.options:
-                ctx.fail(f"{p}.start.choice", "expected at least one start state, found none")
-            if start.weights is not None:
-                wp = f"{p}.start.weights"
-                if len(start.weights) != len(start.options):
-                    ctx.fail(
-                        wp,
-                        f"expected {len(start.options)} weights (one per choice), found "
-                        f"{len(start.weights)}",
-                    )
-                if any(not (math.isfinite(x) and x >= 0) for x in start.weights) or not (
-                    sum(start.weights) > 0
-                ):
-                    ctx.fail(
-                        wp,
-                        f"expected weights >= 0 with a positive sum, found {list(start.weights)}",
-                    )
         for opt, op in _options(start, f"{p}.start"):
-            if isinstance(opt, StartChoice):
-                ctx.fail(op, "expected a start state, found a nested choice")
             if isinstance(opt, RelativeStart):
                 if opt.reference not in seen or seen[opt.reference] == i:
                     before = [a.name for a in sc.aircraft[:i]]
@@ -194,12 +127,7 @@ def validate(sc: Scenario, ctx: Context) -> Scenario:
                         f"expected the name of an aircraft listed before this one "
                         f"({', '.join(before) or 'none'}), found {opt.reference!r}",
                     )
-                _check_value(ctx, f"{op}.t_cpa", opt.t_cpa, "s", low=0.0)
-                _check_value(ctx, f"{op}.d_cpa", opt.d_cpa, "m")
-                _check_value(ctx, f"{op}.approach_angle", opt.approach_angle, "deg")
                 continue
-            for key, unit in (("x", "m"), ("y", "m"), ("psi", "deg")):
-                _check_value(ctx, f"{op}.{key}", getattr(opt, key), unit)
             _check_inside(ctx, f"{op}.x", opt.x, w, "x", "start")
             _check_inside(ctx, f"{op}.y", opt.y, h, "y", "start")
             if opt.psi_relative_to_goal and ac.goal is None:
