@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from acas_marl.errors import ScenarioError
+from acas_marl.sim.limits import MAX_STEPS
 from acas_marl.sim.observation import ObservationLayout
 from acas_marl.sim.outcome import Outcome
 from acas_marl.sim.physics import (
@@ -516,9 +518,13 @@ def step_kernel(
         for i in range(N):
             if present[i] and flags[i] == 0:
                 if P[i, P_HAS_GOAL] > 0.5:
-                    gx = S[e, i, S_X] - P[i, P_GX]
-                    gy = S[e, i, S_Y] - P[i, P_GY]
-                    dg = math.sqrt(gx * gx + gy * gy)
+                    # swept like the collision test: the goal counts when the chord of the
+                    # step passes within R_goal of it, so a large dt cannot jump over it
+                    gx = P[i, P_GX]
+                    gy = P[i, P_GY]
+                    dg = min_distance_in_step(
+                        old[i, 0], old[i, 1], S[e, i, S_X], S[e, i, S_Y], gx, gy, gx, gy
+                    )
                     if dg < P[i, P_RGOAL]:
                         flags[i] = GOAL
                 if flags[i] == 0 and timeout:
@@ -581,8 +587,19 @@ class _Packed:
 
 
 def pack(scenario: Scenario) -> _Packed:
-    """Scenario -> the parameter arrays the kernels read."""
+    """Scenario -> the parameter arrays the kernels read.
+
+    Raises:
+        ScenarioError: a step limit above ``MAX_STEPS`` or a parameter that is not finite (a
+            scenario that skipped :func:`acas_marl.sim.scenario_io.validate_scenario`; the
+            kernels store the step limit as a float and cast it, and would run on silently).
+    """
     sc = scenario
+    if not 1 <= sc.max_steps <= MAX_STEPS:
+        raise ScenarioError(
+            f"scenario {sc.name!r}: t_episode / dt = {sc.max_steps} steps; expected 1 to "
+            f"{MAX_STEPS} (validate_scenario checks every limit)"
+        )
     N = len(sc.aircraft)
     P = np.zeros((N, NP))
     team = sc.reward_mode == "shared"
@@ -617,6 +634,11 @@ def pack(scenario: Scenario) -> _Packed:
     G[G_DIAG] = sc.airspace.diagonal
     G[G_VMAX] = max(a.speed for a in sc.aircraft)
     G[G_DDEVMAX] = r.d_devmax if r.d_devmax is not None else -1.0
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(G))):
+        raise ScenarioError(
+            f"scenario {sc.name!r}: a parameter is not finite; expected finite numbers "
+            "(validate_scenario names which)"
+        )
     return _Packed(P=P, G=G)
 
 
