@@ -14,6 +14,7 @@ from typing import Any
 
 from acas_marl.envs.single_agent import ENV_ID
 from acas_marl.errors import UserError
+from acas_marl.sim.limits import finite, show
 
 #: Hyperparameter files shipped with acas_marl, usable by name (``--hyperparams replication``).
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
@@ -54,13 +55,24 @@ def load_hyperparams(path: Path | None) -> dict[str, Any]:
 
     path = resolve_hyperparams_path(path)
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise UserError(f"--hyperparams {path}: cannot read it ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise UserError(
+            f"--hyperparams {path}: not a text file (it is not UTF-8); expected a YAML file"
+        ) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise UserError(f"--hyperparams {path}: not valid YAML ({exc})") from None
+        detail = " ".join(str(exc).split())  # one line
+        raise UserError(f"--hyperparams {path}: not valid YAML ({detail})") from None
+    except RecursionError:
+        raise UserError(f"--hyperparams {path}: not valid YAML (nested too deeply to read); "
+                        "expected a mapping of hyperparameters") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise UserError(f"--hyperparams {path}: not valid YAML (cannot read a value: {exc})"
+                        ) from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -71,11 +83,12 @@ def load_hyperparams(path: Path | None) -> dict[str, Any]:
         if not isinstance(data, dict):
             raise UserError(f"--hyperparams {path}: {ENV_ID}: expected a mapping")
     elif not set(data) <= known:
+        bad = sorted(map(str, set(data) - known))
         raise UserError(
-            f"--hyperparams {path}: unknown key(s) {sorted(set(data) - known)}; a file is either "
-            f"keyed by env id ({ENV_ID!r}) or a flat mapping of {sorted(known)}"
+            f"--hyperparams {path}: unknown key(s) {bad}; a file is either keyed by env id "
+            f"({ENV_ID!r}) or a flat mapping of {sorted(known)}"
         )
-    unknown = sorted(set(data) - known)
+    unknown = sorted(map(str, set(data) - known))
     if unknown:
         raise UserError(f"--hyperparams {path}: unknown key(s) {unknown}; "
                         f"valid: {sorted(known)}")
@@ -112,28 +125,47 @@ def ppo_kwargs(hp: Mapping[str, Any], where: str = "hyperparameters") -> dict[st
             out[key] = _schedule(key, value, where, allow_none=key == "clip_range_vf")
         elif key in ("normalize_advantage", "use_sde"):
             if not isinstance(value, bool):
-                raise UserError(f"{where}: {key} must be true or false, got {value!r}")
+                raise UserError(f"{where}: {key} must be true or false, got {show(value)}")
             out[key] = value
         elif key in ("n_steps", "batch_size", "n_epochs", "sde_sample_freq",
                      "stats_window_size"):
-            if not isinstance(value, int) or isinstance(value, bool) or (
-                value < 1 and key != "sde_sample_freq"
+            low = -1 if key == "sde_sample_freq" else 1
+            if not isinstance(value, int) or isinstance(value, bool) or not (
+                low <= value <= MAX_INT
             ):
-                raise UserError(f"{where}: {key} must be a positive integer, got {value!r}")
+                what = "an integer >= -1" if low < 0 else "a positive integer"
+                raise UserError(f"{where}: {key} must be {what} and at most {MAX_INT}, "
+                                f"got {show(value)}")
             out[key] = value
         else:
             if value is None and key == "target_kl":
                 out[key] = None
                 continue
-            if not _is_number(value) or value < 0:
-                raise UserError(f"{where}: {key} must be a non-negative number, got {value!r}")
+            lo, hi, what = NUMBER_RANGES[key]
+            if not _is_number(value) or not (lo <= value <= hi) or (
+                value == 0 and key in ("max_grad_norm", "target_kl")
+            ):
+                raise UserError(f"{where}: {key} must be {what}, got {show(value)}")
             out[key] = float(value)
     return out
 
 
+#: Largest value of an integer PPO argument (rollout buffers are allocated from them).
+MAX_INT = 2**24
+#: (low, high, what) of the float PPO arguments.
+NUMBER_RANGES: dict[str, tuple[float, float, str]] = {
+    "gamma": (0.0, 1.0, "a discount factor in [0, 1]"),
+    "gae_lambda": (0.0, 1.0, "a GAE lambda in [0, 1]"),
+    "ent_coef": (0.0, math.inf, "a non-negative number"),
+    "vf_coef": (0.0, math.inf, "a non-negative number"),
+    "max_grad_norm": (0.0, math.inf, "a positive number"),
+    "target_kl": (0.0, math.inf, "a positive number or null"),
+}
+
+
 def _is_number(value: Any) -> bool:
     return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
+            and finite(value))
 
 
 def _schedule(key: str, value: Any, where: str, allow_none: bool = False) -> Any:
@@ -151,7 +183,8 @@ def _schedule(key: str, value: Any, where: str, allow_none: bool = False) -> Any
                 start = -1.0
             if math.isfinite(start) and start > 0:
                 return _linear(start)
-    raise UserError(f"{where}: {key} must be a positive number or 'lin_<number>', got {value!r}")
+    raise UserError(f"{where}: {key} must be a positive number or 'lin_<number>', "
+                    f"got {show(value)}")
 
 
 class _linear:  # noqa: N801 (a callable schedule, used like a function; picklable)
@@ -168,7 +201,7 @@ class _linear:  # noqa: N801 (a callable schedule, used like a function; picklab
 def _policy_kwargs(value: Any, where: str) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise UserError(f"{where}: policy_kwargs must be a mapping (YAML, not a string), "
-                        f"got {value!r}")
+                        f"got {show(value)}")
     unknown = sorted(set(value) - set(POLICY_KWARGS))
     if unknown:
         raise UserError(f"{where}: policy_kwargs: unknown key(s) {unknown}; "
@@ -224,4 +257,4 @@ def normalize_option(value: Any, where: str) -> bool:
         flag = value.get("norm_reward", False)
         if isinstance(flag, bool):
             return flag
-    raise UserError(f"{where}: normalize must be {{norm_reward: true}} or false, got {value!r}")
+    raise UserError(f"{where}: normalize must be {{norm_reward: true}} or false, got {show(value)}")
