@@ -122,6 +122,13 @@ OUTPUT_FIELDS: tuple[str, ...] = (
     "intruder",
 )
 
+#: Keys of :meth:`Core.policy_input` besides ``OUTPUT_FIELDS``: every aircraft's state, shape
+#: (E, N) (``traffic_psi`` in degrees, ``traffic_status`` the status codes), and ``slot``, shape
+#: (E,), the row's encounter slot in the core.
+TRAFFIC_FIELDS: tuple[str, ...] = (
+    "traffic_x", "traffic_y", "traffic_psi", "traffic_status", "slot",
+)
+
 #: Names of the per-episode accumulators, in order.
 ACCUMULATOR_FIELDS: tuple[str, ...] = (
     "path_length",
@@ -736,12 +743,21 @@ class Core:
         return self.S[:, :, A_PATH : A_T_END + 1].copy()
 
     def policy_input(self, index: int) -> dict[str, np.ndarray]:
-        """Views of aircraft ``index``'s raw outputs, name -> array of shape (E,), for policies.
+        """Views of aircraft ``index``'s raw outputs, name -> array of shape (E,), for policies,
+        and the :data:`TRAFFIC_FIELDS`: every aircraft's ``x``, ``y``, ``psi`` (deg) and status,
+        shape (E, N), and each row's encounter slot, shape (E,) (the scripted avoiders of
+        :mod:`acas_marl.sim.avoiders` need the other aircraft's states; a policy that remembers
+        across steps keys its memory by slot and starts afresh where ``t`` is 0).
 
         The views stay valid: the core updates its arrays in place, so they are built once.
         """
         views = self._policy_inputs.get(index)
         if views is None:
             views = {name: self.O[:, index, k] for k, name in enumerate(OUTPUT_FIELDS)}
+            views["traffic_x"] = self.O[:, :, O_X]
+            views["traffic_y"] = self.O[:, :, O_Y]
+            views["traffic_psi"] = self.O[:, :, O_PSI]
+            views["traffic_status"] = self.status
+            views["slot"] = np.arange(self.n_encounters, dtype=np.int64)
             self._policy_inputs[index] = views
         return views
