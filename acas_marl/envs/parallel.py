@@ -105,7 +105,8 @@ class AcasParallelEnv(ParallelEnv):
     1. Termination, collision: two aircraft come closer than the sum of their collision radii
        (19.2 m in the paper) at any time during the step (a pass-through within one large step
        counts). It ends the episode of both.
-    2. Termination, goal: an aircraft is closer than its goal radius (28.8 m) to its goal.
+    2. Termination, goal: an aircraft comes closer than its goal radius (28.8 m) to its goal
+       at any time during the step (the step's chord, like the collision test).
     3. Truncation: ``t >= T_episode`` (10 s: 1000 steps of 0.01 s). An aircraft without a goal
        is also truncated once no aircraft with a goal is flying (in the paper, the traffic's
        episode ends with the ownship's).
