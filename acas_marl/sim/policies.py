@@ -7,7 +7,8 @@ and returns actions of shape (B,) in [-1, 1] (the fraction of the lateral-accele
 
 Write a new one by subclassing :class:`Policy`. A scenario's ``control`` names it by:
 
-- a short name of :data:`POLICIES` (acas_marl's own: ``straight``, ``fly_to_goal``);
+- a short name of :data:`POLICIES` (acas_marl's own: ``straight``, ``fly_to_goal``) or of
+  :data:`AVOIDERS` (the scripted avoiders ``mvp``, ``vo``, ``mdp``: docs/baselines.md);
 - the name of an entry point in the group ``acas_marl.policies`` of a package you installed
   (``[project.entry-points."acas_marl.policies"] my_avoider = "my_pkg.avoid:MyAvoider"``),
   loaded only when a scenario names it;
@@ -93,6 +94,14 @@ class FlyToGoal(Policy):
 
 #: Short names a scenario may use for ``control``.
 POLICIES: dict[str, type[Policy]] = {"straight": StraightFlight, "fly_to_goal": FlyToGoal}
+#: acas_marl's scripted avoiders (docs/baselines.md), short name -> ``module:Class``. They
+#: subclass :class:`Policy`, so this module cannot import them; :func:`policy_class` imports
+#: one (acas_marl's own code, no trust needed) when a scenario names it.
+AVOIDERS: dict[str, str] = {
+    "mvp": "acas_marl.sim.avoiders.mvp:MVP",
+    "vo": "acas_marl.sim.avoiders.vo:VO",
+    "mdp": "acas_marl.sim.avoiders.mdp:MDP",
+}
 
 
 def code_trusted(trust: bool | None = None) -> bool:
@@ -136,6 +145,9 @@ def policy_class(name: str, trust: bool | None = None) -> type[Policy]:
     """
     if name in POLICIES:
         return POLICIES[name]
+    if name in AVOIDERS:
+        module_name, _, cls_name = AVOIDERS[name].partition(":")
+        return _checked(name, getattr(importlib.import_module(module_name), cls_name))
     if ":" in name:
         module_name, _, cls_name = name.partition(":")
         module = sys.modules.get(module_name)
@@ -178,8 +190,8 @@ def policy_class(name: str, trust: bool | None = None) -> type[Policy]:
             ) from None
         return _checked(name, cls)
     raise ValueError(
-        f"unknown policy {name!r}: use one of {sorted([*POLICIES, *installed])} or an import "
-        "path 'module:Class'"
+        f"unknown policy {name!r}: use one of {sorted([*POLICIES, *AVOIDERS, *installed])} or "
+        "an import path 'module:Class'"
     )
 
 
