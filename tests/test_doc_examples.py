@@ -97,6 +97,8 @@ EXEMPT_BLOCKS = {
     ("docs/scenarios.md", "my.yaml, line 19: aircraft[1].start.psi.uniform: expected [low, high] "
      "with low <= high, found [245.0, 185.0]"):
         "sample error messages (the loader's messages are tested in test_scenario_errors.py)",
+    ("docs/security.md", '[project.entry-points."acas_marl.policies"]'):
+        "a package's pyproject.toml (entry points are tested in test_hardening_scenarios.py)",
 }
 
 COMMAND_PREFIXES = ("acas-marl ", "python ", "pip ", "pytest")

@@ -3,6 +3,8 @@ the one-episode-at-a-time path gives."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -10,11 +12,15 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
+from acas_marl.cli import main
 from acas_marl.envs.shared_policy import JointEvalEnv, make_marl_vec_env
 from acas_marl.envs.single_agent import AcasGymEnv
+from acas_marl.policy_zip import read_data
+from acas_marl.run_record import RunDirectory
 from acas_marl.seeding import callback_seeds
 from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import load_scenario
+from acas_marl.training.hyperparams import load_hyperparams
 from acas_marl.training.monitor import batched_episodes, model_predictor, run_episodes
 
 
@@ -43,3 +49,25 @@ def _single(sc: Scenario) -> Any:
     """The shared-policy VecEnv: the spaces of one learning aircraft of a multi-learner
     scenario."""
     return make_marl_vec_env(sc, n_copies=1)
+
+
+def test_the_fast_configuration_is_what_runs(tmp_path: Path) -> None:
+    """`acas-marl train --hyperparams fast` trains SB3 PPO with the file's settings on the
+    batched VecEnv: read back from the run record and from the saved model itself."""
+    out = tmp_path / "run"
+    assert main(["train", "--hyperparams", "fast", "--steps", "16384", "--eval-freq", "16384",
+                 "--eval-episodes", "20", "--no-progress", "--out", str(out)]) == 0
+    hp = load_hyperparams("fast")  # type: ignore[arg-type]
+    config = json.loads((out / "config.json").read_text())
+    assert config["vec"] == "batched" == hp["vec"]
+    assert config["n_envs"] == hp["n_envs"] == 512
+    assert config["timeout"] == "terminal" and config["normalize_reward"] is True
+    data = read_data(out / "final_model.zip")  # what SB3 saved of the model that ran
+    for key in ("n_steps", "batch_size", "n_epochs", "n_envs"):
+        assert data[key] == hp[key], key
+    assert data["learning_rate"] == hp["learning_rate"]
+    assert data["num_timesteps"] == 16384
+    sc = RunDirectory(out).scenario()
+    assert (sc.dt, sc.observation.heading_encoding) == (0.1, "sincos")
+    rows = (out / "evaluations.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("16384,")

@@ -33,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hyperparams", type=Path, default=None, metavar="YAML",
                         help="PPO hyperparameters, rl-baselines3-zoo style: a mapping keyed by "
                              f"env id ({ENV_ID}) or a flat mapping, or the name of a shipped "
-                             "file (replication: the shipped policy's settings; default: SB3's "
+                             "file (replication: the shipped policy's settings; fast: the same "
+                             "result in about a minute; default: SB3's "
                              "defaults, as in the paper)")
     parser.add_argument("--heading-encoding", choices=("paper", "sincos"), default=None,
                         help="observation heading encoding (default: the scenario's; the "
@@ -45,8 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "in the paper's Gym env) (default: bootstrap, or the file's "
                              "timeout)")
     parser.add_argument("--vec", choices=("dummy", "batched"), default=None,
-                        help="vectorisation: SB3 DummyVecEnv (default) or acas_marl's batched "
-                             "VecEnv")
+                        help="vectorisation: SB3 DummyVecEnv or acas_marl's batched VecEnv "
+                             "(default: dummy, or the hyperparameter file's vec)")
     parser.add_argument("--eval-freq", type=int, default=None,
                         help=f"evaluate every this many steps (default: {PAPER_EVAL_FREQ})")
     parser.add_argument("--eval-episodes", type=int, default=None,

@@ -33,10 +33,12 @@ PPO_KEYS = (
     "sde_sample_freq", "target_kl", "stats_window_size", "policy_kwargs",
 )
 #: Further keys of a hyperparameter file (rl-baselines3-zoo's names, and ``timeout``).
-OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "timeout", "normalize",
+OTHER_KEYS = ("n_timesteps", "n_envs", "vec", "policy", "env_kwargs", "timeout", "normalize",
               "eval_episodes")
 #: How PPO treats an episode that ran out of time (see :func:`timeout_is_terminal`).
 TIMEOUT_MODES = ("bootstrap", "terminal")
+#: Vectorisations of the training envs: SB3's DummyVecEnv or acas_marl's batched VecEnv.
+VEC_MODES = ("dummy", "batched")
 #: ``policy_kwargs`` keys accepted (plain values only).
 POLICY_KWARGS = ("net_arch", "activation_fn", "ortho_init", "log_std_init", "full_std",
                  "squash_output", "share_features_extractor")
@@ -102,9 +104,10 @@ def shipped_hyperparams() -> list[str]:
 
 def resolve_hyperparams_path(path: Path | str) -> Path:
     """``path`` itself, or the shipped file of that name (``replication`` ->
-    ``acas_marl/hyperparams/replication.yaml``) when no such file exists."""
+    ``acas_marl/hyperparams/replication.yaml``) when ``path`` is not a file (a folder of the
+    same name in the working directory does not hide the shipped file)."""
     p = Path(path)
-    if not p.exists() and p.suffix == "" and (HYPERPARAMS_DIR / f"{p}.yaml").is_file():
+    if not p.is_file() and p.suffix == "" and (HYPERPARAMS_DIR / f"{p}.yaml").is_file():
         return HYPERPARAMS_DIR / f"{p}.yaml"
     return p
 

@@ -59,6 +59,7 @@ from acas_marl.training.hyperparams import (
     PAPER_EVAL_FREQ,
     PAPER_STEPS,
     TIMEOUT_MODES,
+    VEC_MODES,
     load_hyperparams,
     normalize_option,
     ppo_kwargs,
@@ -99,6 +100,9 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     kwargs = ppo_kwargs(hp, where)
     normalize = normalize_option(hp.get("normalize", False), where)
     timeout = args.timeout if args.timeout is not None else hp.get("timeout", "bootstrap")
+    vec = args.vec if args.vec is not None else hp.get("vec", "dummy")
+    if vec not in VEC_MODES:
+        raise UserError(f"{where}: vec must be one of {list(VEC_MODES)}, got {vec!r}")
     if timeout not in TIMEOUT_MODES:
         raise UserError(f"{where}: timeout must be one of {list(TIMEOUT_MODES)}, "
                         f"got {timeout!r}")
@@ -117,7 +121,7 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         "scenario": sc, "scenario_arg": scenario_name, "steps": steps, "n_envs": n_envs,
         "seed": seed, "hyperparams_file": None if args.hyperparams is None
         else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs,
-        "vec": args.vec or "dummy", "timeout": timeout, "normalize_reward": normalize,
+        "vec": vec, "timeout": timeout, "normalize_reward": normalize,
         "eval_freq": args.eval_freq or PAPER_EVAL_FREQ,
         "eval_episodes": args.eval_episodes or _positive_int(
             hp.get("eval_episodes", PAPER_EVAL_EPISODES), f"{where}: eval_episodes"),
