@@ -34,6 +34,7 @@ from typing import Any, Literal
 
 from acas_marl import pretrained
 from acas_marl.errors import UserError
+from acas_marl.sim.policies import AVOIDERS, POLICIES
 from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import (
     apply_env_kwargs,
@@ -53,7 +54,7 @@ EVALUATIONS = "evaluations.csv"
 TRAIN_SUMMARY = "train_summary.json"
 TENSORBOARD = "tb"
 
-PolicyKind = Literal["baseline", "pretrained", "file"]
+PolicyKind = Literal["baseline", "pretrained", "file", "scripted"]
 
 
 # --- atomic writes ------------------------------------------------------------------------------
@@ -206,9 +207,11 @@ class PolicyRecord:
     """A policy named on the command line, resolved.
 
     Attributes:
-        kind: ``"baseline"`` (straight flight, no file), ``"pretrained"`` or ``"file"``.
-        name: how reports name it (``"pretrained"``, the path given).
-        path: the SB3 ``.zip``, or None for the baseline.
+        kind: ``"baseline"`` (straight flight, no file), ``"pretrained"``, ``"file"`` or
+            ``"scripted"`` (a scripted policy by short name: ``mvp``, ``vo``, ``mdp``,
+            ``fly_to_goal``, ``straight``; no file).
+        name: how reports name it (``"pretrained"``, the path given, the short name).
+        path: the SB3 ``.zip``, or None for the baseline and scripted policies.
         scenario: the exact scenario it was trained on, when a record says so, else None.
         scenario_source: the file that record came from (for messages), or None.
     """
@@ -247,13 +250,16 @@ def training_scenario(policy_path: Path) -> tuple[Scenario | None, str | None]:
 
 def resolve_policy(arg: str) -> PolicyRecord:
     """``--policy ARG`` of every command: ``baseline``, ``pretrained`` (or ``pretrained:NAME``),
-    a run directory (its best model), or a ``.zip`` (the suffix may be left out).
+    a scripted policy's short name (:data:`acas_marl.sim.policies.POLICIES`, ``AVOIDERS``), a
+    run directory (its best model), or a ``.zip`` (the suffix may be left out).
 
     Raises:
         UserError: no such file, or a run directory without a model.
     """
     if arg == "baseline":
         return PolicyRecord("baseline", "baseline")
+    if arg in POLICIES or arg in AVOIDERS:
+        return PolicyRecord("scripted", arg)
     if arg == "pretrained" or arg.startswith("pretrained:"):
 
         name = arg.partition(":")[2] or "paper"
@@ -267,7 +273,8 @@ def resolve_policy(arg: str) -> PolicyRecord:
         p = p.with_suffix(".zip")
     if not p.is_file():
         raise UserError(f"policy file {arg!r} does not exist (give an SB3 .zip, a training run "
-                        "directory, 'pretrained' or 'baseline')")
+                        "directory, 'pretrained', 'baseline' or a scripted policy: "
+                        f"{', '.join(sorted([*POLICIES, *AVOIDERS]))})")
     sc, source = training_scenario(p)
     return PolicyRecord("file", arg, p, sc, source)
 

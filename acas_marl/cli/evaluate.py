@@ -18,6 +18,7 @@ from acas_marl.evaluation.engine import (
     policy_controllers,
     primary_aircraft,
     run_batched,
+    scripted_controllers,
     trajectory_shape,
 )
 from acas_marl.evaluation.files import (
@@ -27,6 +28,12 @@ from acas_marl.evaluation.files import (
     write_trajectories,
 )
 from acas_marl.evaluation.multi_agent import format_per_aircraft, per_aircraft_summary
+from acas_marl.evaluation.oracle import (
+    avoidable,
+    check_oracle_scenario,
+    conditional_nmac,
+    format_oracle,
+)
 from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
@@ -40,7 +47,8 @@ TRAJECTORY_MEMORY_LIMIT = 2 * 1024**3
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", required=True,
                         help="SB3 model .zip (or a training run directory), 'pretrained' (the "
-                             "policy shipped with acas_marl) or 'baseline' (straight flight)")
+                             "policy shipped with acas_marl), 'baseline' (straight flight) or a "
+                             "scripted avoider: mvp, vo, mdp (docs/baselines.md), fly_to_goal")
     parser.add_argument("--episodes", type=int, default=1000,
                         help="Monte-Carlo encounters per run (default 1000)")
     parser.add_argument("--seed", type=int, default=0,
@@ -64,6 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="record every n-th step of those tracks (default 5)")
     parser.add_argument("--worst", type=int, default=10,
                         help="worst encounters listed in summary.json (default 10)")
+    parser.add_argument("--oracle", action="store_true",
+                        help="also report P(NMAC | avoidable) and the count of unavoidable "
+                             "encounters (acas_marl.evaluation.oracle: a turn-hold-return "
+                             "search; needs every other aircraft scripted)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--trust-policy", action="store_true",
                         help="load the policy with SB3's own loader, which unpickles the file "
@@ -116,8 +128,16 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     if args.out is not None:
         out = stack.enter_context(ResultDirectory(args.out, overwrite=args.overwrite))
     runs: dict[str, dict[int, Controller]] = {}
+    if args.oracle:
+        check_oracle_scenario(sc, primary_aircraft(sc))
     if kind == "baseline":
         policy_name = "baseline"
+    elif kind == "scripted":
+        policy_name = args.policy
+        try:
+            runs["policy"] = scripted_controllers(sc, args.policy)
+        except ValueError as exc:
+            raise UserError(f"--policy {args.policy}: {exc}") from None
     else:
         assert ppath is not None
         import torch
@@ -172,9 +192,14 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
 
         summary["per_aircraft"] = per_aircraft_summary(results["policy"], results["baseline"])
     summary["wall_s"] = sum(r.wall_s for k, r in results.items() if k in runs)
+    if args.oracle:
+        mask = avoidable(sc, init).avoidable
+        summary["oracle"] = {k: conditional_nmac(results[k], mask) for k in ("policy", "baseline")}
     print(format_report(summary))
     if "per_aircraft" in summary:
         print(format_per_aircraft(summary["per_aircraft"]))
+    if args.oracle:
+        print(format_oracle(summary["oracle"], ("policy", "baseline")))
     if out is not None:
         _write(out, summary, results, kind, args)
     return 0

@@ -12,15 +12,19 @@ from pathlib import Path
 
 from acas_marl.errors import UserError
 from acas_marl.evaluation.controllers import load_policy
-from acas_marl.evaluation.engine import baseline_controllers, policy_controllers
+from acas_marl.evaluation.engine import (
+    baseline_controllers,
+    policy_controllers,
+    scripted_controllers,
+)
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.viz.gif import render_encounter, write_gif
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", default="baseline",
-                        help="SB3 model .zip (or run directory), 'pretrained' or 'baseline' "
-                             "(default)")
+                        help="SB3 model .zip (or run directory), 'pretrained', 'baseline' "
+                             "(default) or a scripted avoider: mvp, vo, mdp, fly_to_goal")
     parser.add_argument("--seed", type=int, default=0,
                         help="env reset seed of the encounter (the 'seed' column of "
                              "episodes.csv; default 0)")
@@ -61,7 +65,12 @@ def run(args: argparse.Namespace) -> int:
     applied = None
     if args.scenario is not None:  # another scenario: fly it with the policy's own settings
         sc, applied = apply_policy_settings(sc, policy)
-    if policy.path is None:
+    if policy.kind == "scripted":
+        try:
+            ctrls = scripted_controllers(sc, policy.name)
+        except ValueError as exc:
+            raise UserError(f"--policy {policy.name}: {exc}") from None
+    elif policy.path is None:
         ctrls = baseline_controllers(sc)
     else:
         import torch
@@ -71,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     frame_every = args.frame_every or max(1, round(0.05 / sc.dt))
     if applied is not None:
         print(f"policy settings applied to the scenario: {applied}", file=sys.stderr)
-    label = "baseline (straight flight)" if policy.path is None else policy.name
+    label = "baseline (straight flight)" if policy.kind == "baseline" else policy.name
     title = f"scenario {sc.name!r}, policy {label}, seed {args.seed}"
     frames, outcome = render_encounter(sc, ctrls, args.seed, frame_every, args.width, title=title,
                                        progress=not args.no_progress)

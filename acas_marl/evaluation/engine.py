@@ -49,7 +49,7 @@ from acas_marl.sim.core import (
     Core,
 )
 from acas_marl.sim.outcome import Outcome
-from acas_marl.sim.policies import Policy, StraightFlight, scenario_policies
+from acas_marl.sim.policies import Policy, StraightFlight, make_policy, scenario_policies
 from acas_marl.sim.scenario import Scenario
 
 #: Per-step fields recorded for the trajectory plots (Figs. 2, 7 and 8a), in this order.
@@ -153,6 +153,13 @@ def baseline_controllers(scenario: Scenario) -> dict[int, Controller]:
 def policy_controllers(scenario: Scenario, controller: Controller) -> dict[int, Controller]:
     """``controller`` for every learning aircraft (parameter sharing); scripted ones as given."""
     return {i: controller for i, ac in enumerate(scenario.aircraft) if ac.control == "learn"}
+
+
+def scripted_controllers(scenario: Scenario, name: str) -> dict[int, Controller]:
+    """The scripted policy ``name`` (``mvp``, ``vo``, ``mdp``, ...) for every learning
+    aircraft, one instance each (a policy is bound to the aircraft it flies)."""
+    return {i: make_policy(name, ac, scenario) for i, ac in enumerate(scenario.aircraft)
+            if ac.control == "learn"}
 
 
 def trajectory_shape(scenario: Scenario, n: int, record: int,
