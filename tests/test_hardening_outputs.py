@@ -132,6 +132,7 @@ def test_unwritable_out_refused_before_the_run(
         ro.chmod(0o755)
 
 
+@pytest.mark.slow  # two evaluate processes (~8 s)
 def test_concurrent_evaluates_leave_one_consistent_result(tmp_path: Path) -> None:
     """Two runs started together into one new --out, both allowed to overwrite: one complete
     set in the end, never files of both; the other refused (the lock) or run after the first."""
@@ -168,7 +169,9 @@ def test_a_run_holding_the_directory_refuses_another(
     _consistent(out)
 
 
-@pytest.mark.parametrize("moment", ["run", "write"])
+@pytest.mark.parametrize(
+    "moment", ["run", pytest.param("write", marks=pytest.mark.slow)]  # write: ~7 s
+)
 def test_killed_evaluate_leaves_old_or_new_complete_results(
     tmp_path: Path, moment: str, capsys: pytest.CaptureFixture[str]
 ) -> None:

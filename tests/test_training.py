@@ -190,7 +190,9 @@ def test_batched_vec_env(tmp_path: Path) -> None:
     assert int(rows[-1]["timesteps"]) >= 512
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)]  # ~6 s each
+)
 def test_interrupt_leaves_loadable_best_model(tmp_path: Path, sig: signal.Signals) -> None:
     out = tmp_path / "run"
     proc = subprocess.Popen(
