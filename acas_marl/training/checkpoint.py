@@ -21,13 +21,15 @@ from acas_marl.policy_zip import (
     state_dict,
 )
 from acas_marl.training.hyperparams import ppo_kwargs
+from acas_marl.training.lagrangian import build_model, restore_extras
 
 
 def load_checkpoint(path: str | Path, env: Any, config: Mapping[str, Any],
                     run_dir: Path) -> Any:
     """A PPO that continues a run from its checkpoint ``path``, without unpickling.
 
-    The PPO is built as ``acas-marl train`` built it (``MlpPolicy``, the hyperparameters and
+    The PPO is built as ``acas-marl train`` built it (``MlpPolicy``, the class of the run's
+    ``algo`` (:func:`acas_marl.training.lagrangian.build_model`), the hyperparameters and
     seed of the run's ``config.json``, ``RUN/tb``); the checkpoint gives the policy weights
     and optimizer state (``torch.load(weights_only=True)``) and, from its plain JSON, the
     timestep, update and episode counters. What ``PPO.load`` would also restore is either
@@ -37,8 +39,6 @@ def load_checkpoint(path: str | Path, env: Any, config: Mapping[str, Any],
     Raises:
         UserError: the checkpoint is not a PPO zip of plain tensors that fits the run.
     """
-    from stable_baselines3 import PPO
-
     p = Path(path)
     where = f"checkpoint {str(p)!r}"
     data = read_data(p)
@@ -53,9 +53,9 @@ def load_checkpoint(path: str | Path, env: Any, config: Mapping[str, Any],
     hp = config.get("hyperparams") or {}
     if not isinstance(hp, Mapping):
         raise UserError(f"{run_dir / 'config.json'}: hyperparams is not a mapping")
-    model = PPO("MlpPolicy", env, seed=config.get("seed"), device="cpu",
-                tensorboard_log=str(run_dir / "tb"),
-                **ppo_kwargs(hp, f"{run_dir / 'config.json'}: hyperparams"))
+    where_hp = f"{run_dir / 'config.json'}: hyperparams"
+    model = build_model(str(config.get("algo", "ppo")), env, config.get("seed"), run_dir,
+                        ppo_kwargs(hp, where_hp), hp, where_hp)
     with open_zip(p) as archive:
         state = state_dict(archive, p)
         optimizer = load_tensors(archive, p, "policy.optimizer.pth")
@@ -65,6 +65,8 @@ def load_checkpoint(path: str | Path, env: Any, config: Mapping[str, Any],
     except (RuntimeError, ValueError, KeyError, TypeError) as exc:
         raise UserError(f"{where} does not fit the run's policy "
                         f"({one_line(f'{type(exc).__name__}: {exc}', 160)})") from None
+    with open_zip(p) as archive:
+        restore_extras(model, archive, p, data)
     model.num_timesteps = counters["num_timesteps"]
     model._n_updates = counters["_n_updates"]
     model._episode_num = counters["_episode_num"]

@@ -64,6 +64,7 @@ from acas_marl.training.hyperparams import (
     normalize_option,
     ppo_kwargs,
 )
+from acas_marl.training.lagrangian import build_model, resolve_algo
 from acas_marl.training.monitor import make_monitor
 
 
@@ -98,6 +99,7 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         raise UserError(f"--seed must be in [0, {TRAIN_SEED_LIMIT} - n_envs] (evaluation uses "
                         f"the seeds above), got {seed}")
     kwargs = ppo_kwargs(hp, where)
+    algo = resolve_algo(args.algo, hp, where)
     normalize = normalize_option(hp.get("normalize", False), where)
     timeout = args.timeout if args.timeout is not None else hp.get("timeout", "bootstrap")
     vec = args.vec if args.vec is not None else hp.get("vec", "dummy")
@@ -120,7 +122,7 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "scenario": sc, "scenario_arg": scenario_name, "steps": steps, "n_envs": n_envs,
         "seed": seed, "hyperparams_file": None if args.hyperparams is None
-        else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs,
+        else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs, "algo": algo,
         "vec": vec, "timeout": timeout, "normalize_reward": normalize,
         "eval_freq": args.eval_freq or PAPER_EVAL_FREQ,
         "eval_episodes": args.eval_episodes or _positive_int(
@@ -169,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         "cwd": os.getcwd(),
         "env_id": ENV_ID,
         "scenario": settings["scenario_arg"],
+        "algo": settings["algo"],
         "scenario_name": sc.name,
         "scenario_file": scenario_file.name,
         "heading_encoding": sc.observation.heading_encoding,
@@ -193,13 +196,12 @@ def run(args: argparse.Namespace) -> int:
         "started": _dt.datetime.now().isoformat(timespec="seconds"),
     }
     record.write_config(config)
-    from stable_baselines3 import PPO
-
     env = make_train_env(sc, settings["n_envs"], settings["vec"], settings["timeout"],
                          settings["normalize_reward"],
                          float(settings["ppo_kwargs"].get("gamma", 0.99)))
-    model = PPO("MlpPolicy", env, seed=settings["seed"], device="cpu",
-                tensorboard_log=str(run_dir / "tb"), **settings["ppo_kwargs"])
+    model = build_model(settings["algo"], env, settings["seed"], run_dir,
+                        settings["ppo_kwargs"], settings["hyperparams"],
+                        f"--hyperparams {settings['hyperparams_file']}")
     state: dict[str, Any] = {"timesteps": 0, "best_mean_reward": None, "best_timesteps": None,
              "eval_episodes_done": 0, "last_checkpoint": None, "segments": []}
     _notices(model, settings["steps"], settings["eval_freq"])
@@ -332,7 +334,7 @@ def _load_newest(record: RunDirectory, env: Any, config: Mapping[str, Any]) -> t
 def _resume(args: argparse.Namespace) -> int:
     run_dir: Path = args.resume
     for opt in ("scenario", "hyperparams", "n_envs", "seed", "heading_encoding", "vec", "timeout",
-                "out"):
+                "out", "algo"):
         if getattr(args, opt) is not None:
             raise UserError(f"--resume continues a run with its own settings; drop "
                             f"--{opt.replace('_', '-')}")
