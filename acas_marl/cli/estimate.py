@@ -1,0 +1,263 @@
+"""``acas-marl estimate``: P(NMAC) of a policy by cross-entropy importance sampling.
+
+The encounters are the scenario's, written as a function of its uniform and choice draws
+(:mod:`acas_marl.evaluation.rare_events`); a cross-entropy search adapts a proposal towards
+NMAC, then a fresh sample from it gives the importance-weighted P(NMAC), its standard error,
+coefficient of variation, effective sample size and a 95 % interval. docs/rare_events.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acas_marl.errors import UserError
+from acas_marl.evaluation.controllers import Controller, load_policy
+from acas_marl.evaluation.engine import (
+    baseline_controllers,
+    policy_controllers,
+    scripted_controllers,
+)
+from acas_marl.evaluation.files import ResultDirectory, write_summary
+from acas_marl.evaluation.rare_events import (
+    EncounterSpace,
+    ImportanceRun,
+    Sample,
+    estimate,
+    r_nmac,
+    simulator,
+)
+from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
+from acas_marl.sim.scenario import Scenario
+
+
+@dataclass
+class Flown:
+    """A policy resolved like ``evaluate`` does, on its scenario."""
+
+    scenario: Scenario
+    scenario_arg: str
+    applied: str | None
+    controllers: dict[int, Controller]
+    policy_name: str
+
+
+def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--policy``, ``--scenario``, ``--seed``, ``--batch``, ``--trust-policy``."""
+    parser.add_argument("--policy", required=True,
+                        help="SB3 model .zip (or a training run directory), 'pretrained', "
+                             "'baseline' (straight flight) or a scripted avoider: mvp, vo, mdp, "
+                             "fly_to_goal")
+    parser.add_argument("--scenario", default=None,
+                        help="scenario name or YAML path (default: the scenario.yaml beside the "
+                             "policy if there is one, else paper)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of every random draw of the search (default 0)")
+    parser.add_argument("--batch", type=int, default=4096,
+                        help="encounters simulated at once (default 4096)")
+    parser.add_argument("--trust-policy", action="store_true",
+                        help="load the policy with SB3's own loader, which unpickles the file: "
+                             "only for files you trust (docs/security.md)")
+
+
+def fly(args: argparse.Namespace) -> Flown:
+    """The scenario and controllers of ``--policy`` / ``--scenario`` (as ``evaluate``)."""
+    policy = resolve_policy(args.policy)
+    sc, sc_name = scenario_for(args.scenario, policy)
+    applied = None
+    if args.scenario is not None:
+        sc, applied = apply_policy_settings(sc, policy)
+    if not any(ac.control == "learn" for ac in sc.aircraft):
+        raise UserError(f"scenario {sc_name!r} has no learning aircraft to evaluate")
+    if policy.kind == "baseline":
+        return Flown(sc, sc_name, applied, baseline_controllers(sc), "baseline")
+    if policy.kind == "scripted":
+        try:
+            return Flown(sc, sc_name, applied, scripted_controllers(sc, args.policy), args.policy)
+        except ValueError as exc:
+            raise UserError(f"--policy {args.policy}: {exc}") from None
+    assert policy.path is not None
+    import torch
+
+    torch.set_num_threads(1)
+    ctrl = load_policy(policy.path, sc, trust=args.trust_policy)
+    name = "pretrained" if policy.kind == "pretrained" else str(policy.path)
+    return Flown(sc, sc_name, applied, policy_controllers(sc, ctrl), name)
+
+
+def space_of(sc: Scenario) -> EncounterSpace:
+    try:
+        return EncounterSpace(sc)
+    except ValueError as exc:
+        raise UserError(f"scenario {sc.name!r}: {exc}") from None
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_policy_arguments(parser)
+    parser.add_argument("--budget", type=int, default=100_000,
+                        help="episodes in all, CE stages included (default 100000)")
+    parser.add_argument("--stage-fraction", type=float, default=0.3,
+                        help="at most this share of the budget adapts the proposal (default 0.3)")
+    parser.add_argument("--stage-size", type=int, default=None,
+                        help="episodes per CE stage (default: from the budget, 200 to 5000)")
+    parser.add_argument("--rho", type=float, default=0.1,
+                        help="CE elite quantile (default 0.1)")
+    parser.add_argument("--defensive", type=float, default=0.1,
+                        help="share of the nominal distribution in the proposal; bounds every "
+                             "weight by 1 / share (default 0.1)")
+    parser.add_argument("--out", default=None,
+                        help="directory for summary.json and episodes.csv (default: print only)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results already in --out")
+
+
+def run(args: argparse.Namespace) -> int:
+    with contextlib.ExitStack() as stack:
+        return _run(args, stack)
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.budget < 100:
+        raise UserError(f"--budget must be >= 100, got {args.budget}")
+    if not 0.0 < args.stage_fraction < 1.0:
+        raise UserError(f"--stage-fraction must lie in (0, 1), got {args.stage_fraction}")
+    if not 0.0 < args.rho < 1.0:
+        raise UserError(f"--rho must lie in (0, 1), got {args.rho}")
+    if not 0.0 < args.defensive < 1.0:
+        raise UserError(f"--defensive must lie in (0, 1), got {args.defensive}")
+    if args.stage_size is not None and args.stage_size < 10:
+        raise UserError(f"--stage-size must be >= 10, got {args.stage_size}")
+    if args.batch < 1:
+        raise UserError(f"--batch must be >= 1, got {args.batch}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+
+
+def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
+    _check(args)
+    flown = fly(args)
+    sc = flown.scenario
+    space = space_of(sc)
+    out = None
+    if args.out is not None:
+        out = stack.enter_context(ResultDirectory(args.out, overwrite=args.overwrite))
+    if flown.applied:
+        print(f"policy settings applied to the scenario: {flown.applied}", file=sys.stderr)
+    sim = simulator(sc, flown.controllers, batch=args.batch)
+    t0 = time.perf_counter()
+    result = estimate(space, sim, r_nmac(sc), args.budget, np.random.default_rng(args.seed),
+                      stage_fraction=args.stage_fraction, n_stage=args.stage_size,
+                      rho=args.rho, defensive=args.defensive)
+    wall = time.perf_counter() - t0
+    summary = summarize_run(result, flown, args, wall)
+    print(format_estimate(summary))
+    if out is not None:
+        assert out.staging is not None
+        try:
+            write_samples(out.staging / "episodes.csv", space,
+                          Sample.concat([result.ce.samples, result.final]))
+            write_summary(out.staging / "summary.json", summary)
+        except OSError as exc:
+            raise UserError(f"--out {args.out}: cannot write the results ({exc})") from None
+        out.commit()
+        print(f"\nwrote {args.out}: episodes.csv, summary.json")
+    return 0
+
+
+def summarize_run(result: ImportanceRun, flown: Flown, args: argparse.Namespace,
+                  wall: float) -> dict[str, Any]:
+    """summary.json of ``estimate``: the estimate, the CE stages and the final proposal."""
+    est = result.estimate
+    total = int(result.ce.samples.stage.shape[0] + result.final.stage.shape[0])
+    crude = est.crude_equivalent()
+    return {
+        "method": "cross-entropy importance sampling",
+        "scenario": flown.scenario.name, "scenario_arg": flown.scenario_arg,
+        "applied_settings": flown.applied, "policy_name": flown.policy_name,
+        "seed": args.seed, "budget": args.budget, "episodes_total": total,
+        "episodes_ce": int(result.ce.samples.stage.shape[0]),
+        "r_nmac": result.threshold,
+        "estimate": est.to_dict(),
+        "crude_mc_equivalent_episodes": crude,
+        "efficiency_vs_crude": None if crude is None else crude / total,
+        "ce_reached_nmac": result.ce.reached,
+        "ce_stages": result.ce.history,
+        "proposal": result.ce.proposal.describe(),
+        "coordinates": result.ce.proposal.space.labels(),
+        "warnings": warnings(result),
+        "wall_s": wall,
+    }
+
+
+def warnings(result: ImportanceRun) -> list[str]:
+    """When not to trust the estimate (docs/rare_events.md#when-to-trust-it)."""
+    est = result.estimate
+    out = []
+    if not result.ce.reached:
+        out.append("the CE stages did not reach the NMAC level: the proposal may miss failure "
+                   "regions; raise --budget or --stage-fraction")
+    if est.failures == 0:
+        out.append("no NMAC in the final sample: the estimate 0 has no interval")
+    elif est.failures < 30 or est.ess_failures < 30:
+        out.append(f"few failures ({est.failures}, ESS of their weights {est.ess_failures:.1f}): "
+                   "the normal interval is unreliable")
+    if est.max_weight_share > 0.2:
+        out.append(f"one episode carries {100 * est.max_weight_share:.0f} % of the estimate: "
+                   "weight degeneracy")
+    return out
+
+
+def _num(x: float | None, fmt: str = ".3g") -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def format_estimate(s: dict[str, Any]) -> str:
+    e = s["estimate"]
+    lo, hi = e["p_nmac_ci95"]
+    lines = [
+        f"P(NMAC) of policy {s['policy_name']} on scenario {s['scenario']!r} "
+        f"(cross-entropy importance sampling, seed {s['seed']})",
+        f"  CE stages: {len(s['ce_stages'])}, {s['episodes_ce']} episodes, levels (m): "
+        + ", ".join(f"{h['level_m']:.2f}" for h in s["ce_stages"])
+        + ("" if s["ce_reached_nmac"] else "  (NMAC level NOT reached)"),
+        f"  final sample: {e['episodes']} episodes, {e['failures']} with an NMAC",
+        f"  P(NMAC) = {_num(e['p_nmac'])}  (se {_num(e['se'])}, cv {_num(e['cv'])}, "
+        f"relative half-width {_num(e['relative_half_width'])})",
+        f"  95 % interval [{_num(lo)}, {_num(hi)}] (normal, importance-weighted)",
+        f"  ESS: all weights {e['ess']:.0f} of {e['episodes']}, failures' weights "
+        f"{e['ess_failures']:.1f}; largest share of one episode {e['max_weight_share']:.3f}",
+        f"  crude Monte Carlo would need {_num(s['crude_mc_equivalent_episodes'], '.3g')} "
+        f"episodes for this relative error ({_num(s['efficiency_vs_crude'], '.3g')}x the "
+        f"{s['episodes_total']} flown here)",
+        f"  wall {s['wall_s']:.1f} s",
+    ]
+    lines += [f"  warning: {w}" for w in s["warnings"]]
+    return "\n".join(lines)
+
+
+def write_samples(path: Path, space: EncounterSpace, sample: Sample) -> None:
+    """episodes.csv: one row per episode; ``stage`` -1 is the final sample the estimate uses,
+    ``weight`` = p / q of the proposal it was drawn from; coordinates and initial states."""
+    sc = space.scenario
+    head = ["stage", "episode", "weight", "log_p", "log_q", "nmac", "min_d_sep"]
+    head += [f"u.{c.label}" for c in space.coords] + [f"k.{c.label}" for c in space.choices]
+    head += [f"{ac.name}.{f}0" for ac in sc.aircraft for f in ("x", "y", "psi")]
+    w = sample.weight
+    with open(path, "w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(head)
+        for e in range(sample.stage.shape[0]):
+            wr.writerow([int(sample.stage[e]), e, repr(float(w[e])), repr(float(sample.log_p[e])),
+                         repr(float(sample.log_q[e])), int(sample.nmac[e]),
+                         repr(float(sample.score[e]))]
+                        + [repr(float(x)) for x in sample.u[e]] + [int(x) for x in sample.k[e]]
+                        + [repr(float(x)) for x in sample.init[e].ravel()])

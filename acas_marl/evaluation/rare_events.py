@@ -1,0 +1,471 @@
+"""Rare-event estimation of P(NMAC): the cross-entropy method with importance sampling.
+
+An encounter of a scenario is a deterministic function of a parameter vector: every
+:class:`~acas_marl.sim.scenario.Uniform` value of a start (and of every option of a
+:class:`~acas_marl.sim.scenario.StartChoice`) is one coordinate ``u_j`` in [0, 1] (value =
+``low + u_j (high - low)``), and every choice is one categorical coordinate ``k_c``
+(:class:`EncounterSpace`). Under the nominal distribution the ``u_j`` are independent
+U(0, 1) and ``k_c`` has the scenario's weights, which is exactly the distribution
+:meth:`Scenario.sample_encounter` draws from (not the same draws: a different generator use).
+
+:func:`cross_entropy` adapts a proposal (:class:`Proposal`: one Beta per continuous coordinate,
+one categorical per choice, mixed with the nominal distribution as a defensive component)
+towards NMAC, with the minimum separation as the score and levels quantile-adapted as in
+Rubinstein's CE for rare events; :func:`estimate` then draws a fresh sample from the final
+proposal and returns the importance-weighted P(NMAC) with its standard error, coefficient of
+variation, effective sample sizes and a 95 % interval (:class:`Estimate`). docs/rare_events.md
+says how it works and when to trust it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from acas_marl.evaluation.controllers import Controller
+from acas_marl.evaluation.engine import primary_aircraft, run_batched
+from acas_marl.sim.core import COLLISION
+from acas_marl.sim.scenario import RelativeStart, Scenario, StartChoice, StartState, Uniform
+
+_FIELDS = ("x", "y", "psi")
+
+
+# --- the parameter space --------------------------------------------------------------------
+@dataclass(frozen=True)
+class Coordinate:
+    """One continuous coordinate: ``field`` of ``aircraft``'s start (option ``option`` of its
+    choice, or -1 without a choice), ``low + u (high - low)``."""
+
+    aircraft: int
+    option: int
+    field: str
+    low: float
+    high: float
+
+    @property
+    def label(self) -> str:
+        opt = "" if self.option < 0 else f"[{self.option}]"
+        return f"a{self.aircraft}{opt}.{self.field}"
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One categorical coordinate: which option of ``aircraft``'s start choice, with the
+    nominal probabilities ``probs``."""
+
+    aircraft: int
+    probs: tuple[float, ...]
+
+    @property
+    def label(self) -> str:
+        return f"a{self.aircraft}.choice"
+
+
+class EncounterSpace:
+    """The encounters of ``scenario`` as a function of ``(u, k)``: ``u`` (n, d) in [0, 1],
+    ``k`` (n, c) integer choices.
+
+    Args:
+        scenario: a scenario whose starts are :class:`StartState` or choices of them.
+
+    Raises:
+        ValueError: a :class:`RelativeStart` (its rejection of starts outside the airspace
+            makes the nominal density unnormalised; not supported yet).
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        coords: list[Coordinate] = []
+        choices: list[Choice] = []
+        self._options: list[tuple[StartState, ...]] = []
+        self._choice_of: list[int] = []  # aircraft -> choice column, or -1
+        for i, ac in enumerate(scenario.aircraft):
+            start = ac.start
+            opts = start.options if isinstance(start, StartChoice) else (start,)
+            for o in opts:
+                if isinstance(o, RelativeStart):
+                    raise ValueError(
+                        f"aircraft {ac.name!r}: a relative start (relative_to) is not supported "
+                        "by the rare-event estimator yet; use starts with x, y, psi"
+                    )
+            states = tuple(o for o in opts if isinstance(o, StartState))
+            self._options.append(states)
+            if isinstance(start, StartChoice):
+                n = len(states)
+                w = np.ones(n) if start.weights is None else np.asarray(start.weights, float)
+                self._choice_of.append(len(choices))
+                choices.append(Choice(i, tuple(float(p) for p in w / w.sum())))
+            else:
+                self._choice_of.append(-1)
+            for k, s in enumerate(states):
+                for f in _FIELDS:
+                    v = getattr(s, f)
+                    if isinstance(v, Uniform):
+                        opt = k if isinstance(start, StartChoice) else -1
+                        coords.append(Coordinate(i, opt, f, float(v.low), float(v.high)))
+        self.coords = tuple(coords)
+        self.choices = tuple(choices)
+
+    @property
+    def d(self) -> int:
+        """Continuous coordinates."""
+        return len(self.coords)
+
+    @property
+    def c(self) -> int:
+        """Categorical coordinates."""
+        return len(self.choices)
+
+    def labels(self) -> list[str]:
+        return [c.label for c in self.coords] + [c.label for c in self.choices]
+
+    def option_of(self, k: np.ndarray, aircraft: int) -> np.ndarray:
+        """The option each row flies for ``aircraft`` (0 without a choice), shape (n,)."""
+        col = self._choice_of[aircraft]
+        return np.zeros(k.shape[0], dtype=np.int64) if col < 0 else k[:, col].astype(np.int64)
+
+    def used(self, k: np.ndarray) -> np.ndarray:
+        """Which continuous coordinates each row's encounter depends on, shape (n, d) bool
+        (a coordinate of an option not chosen is drawn but unused)."""
+        out = np.ones((k.shape[0], self.d), dtype=bool)
+        for j, co in enumerate(self.coords):
+            if co.option >= 0:
+                out[:, j] = self.option_of(k, co.aircraft) == co.option
+        return out
+
+    def states(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Initial states (n, N, 3): x, y (m), psi (deg in [0, 360)), as
+        :meth:`Scenario.sample_encounter` builds them."""
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        k = np.asarray(k, dtype=np.int64).reshape(u.shape[0], self.c)
+        n = u.shape[0]
+        sc = self.scenario
+        out = np.empty((n, len(sc.aircraft), 3))
+        col = {(co.aircraft, co.option, co.field): j for j, co in enumerate(self.coords)}
+        for i, ac in enumerate(sc.aircraft):
+            opt = self.option_of(k, i)
+            choice = self._choice_of[i] >= 0
+            for o, s in enumerate(self._options[i]):
+                rows = opt == o
+                if not rows.any():
+                    continue
+                vals = []
+                for f in _FIELDS:
+                    v = getattr(s, f)
+                    if isinstance(v, Uniform):
+                        j = col[(i, o if choice else -1, f)]
+                        vals.append(v.low + u[rows, j] * (v.high - v.low))
+                    else:
+                        vals.append(np.full(int(rows.sum()), float(v)))
+                x, y, psi = vals
+                if s.psi_relative_to_goal:
+                    if ac.goal is None:
+                        raise ValueError(f"aircraft {ac.name!r}: psi_relative_to_goal needs a goal")
+                    psi = psi + np.degrees(np.arctan2(ac.goal.y - y, ac.goal.x - x))
+                out[rows, i] = np.stack([x, y, psi % 360.0], axis=1)
+        return out
+
+    def nominal(self) -> Proposal:
+        """The nominal distribution as a proposal (Beta(1, 1) and the scenario's weights)."""
+        return Proposal(np.ones(self.d), np.ones(self.d),
+                        [np.asarray(c.probs) for c in self.choices], defensive=0.0, space=self)
+
+    def log_nominal(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Log nominal density of each row in (u, k) coordinates (u uniform: the choices only)."""
+        out = np.zeros(np.asarray(u).shape[0])
+        for c, ch in enumerate(self.choices):
+            out += np.log(np.asarray(ch.probs))[k[:, c]]
+        return out
+
+
+# --- the proposal ---------------------------------------------------------------------------
+@dataclass
+class Proposal:
+    """Independent Beta(a_j, b_j) per continuous coordinate and categorical ``probs[c]`` per
+    choice, mixed with the nominal distribution: q = defensive p + (1 - defensive) q_beta.
+
+    The defensive component bounds every importance weight by 1 / defensive.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    probs: list[np.ndarray]
+    defensive: float
+    space: EncounterSpace
+
+    def sample(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` draws: u (n, d), k (n, c)."""
+        sp = self.space
+        nominal = rng.random(n) < self.defensive
+        u = rng.beta(self.a, self.b, size=(n, sp.d)) if sp.d else np.empty((n, 0))
+        if sp.d:
+            u[nominal] = rng.random((int(nominal.sum()), sp.d))
+        k = np.empty((n, sp.c), dtype=np.int64)
+        for c, ch in enumerate(sp.choices):
+            k[:, c] = rng.choice(len(ch.probs), size=n, p=self.probs[c])
+            k[nominal, c] = rng.choice(len(ch.probs), size=int(nominal.sum()), p=ch.probs)
+        return np.clip(u, 1e-15, 1.0 - 1e-15), k
+
+    def log_beta_part(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Log density of the adapted component over the coordinates each row uses."""
+        used = self.space.used(k)
+        lp = stats.beta.logpdf(u, self.a, self.b) if self.space.d else np.zeros_like(u)
+        out = np.where(used, lp, 0.0).sum(axis=1)
+        for c in range(self.space.c):
+            out += np.log(self.probs[c])[k[:, c]]
+        return np.asarray(out)
+
+    def log_density(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Log density of the mixture (the coordinates not used integrate out of both parts)."""
+        lb = self.log_beta_part(u, k)
+        ln = self.space.log_nominal(u, k)
+        if self.defensive <= 0.0:
+            return lb
+        return np.logaddexp(math.log(self.defensive) + ln, math.log1p(-self.defensive) + lb)
+
+    def describe(self) -> dict[str, Any]:
+        sp = self.space
+        mean = self.a / (self.a + self.b)
+        sd = np.sqrt(self.a * self.b / ((self.a + self.b) ** 2 * (self.a + self.b + 1)))
+        return {
+            "defensive": self.defensive,
+            "continuous": [
+                {"coordinate": co.label, "a": float(self.a[j]), "b": float(self.b[j]),
+                 "mean_value": co.low + float(mean[j]) * (co.high - co.low),
+                 "sd_value": float(sd[j]) * (co.high - co.low)}
+                for j, co in enumerate(sp.coords)
+            ],
+            "choices": [{"coordinate": ch.label, "probs": [float(p) for p in self.probs[c]]}
+                        for c, ch in enumerate(sp.choices)],
+        }
+
+
+def _fit(prop: Proposal, u: np.ndarray, k: np.ndarray, w: np.ndarray,
+         smoothing: float) -> Proposal:
+    """Weighted moment fit of the Beta and categorical parts to the elite rows, smoothed."""
+    sp = prop.space
+    used = sp.used(k)
+    a, b = prop.a.copy(), prop.b.copy()
+    for j in range(sp.d):
+        ww = w * used[:, j]
+        if ww.sum() <= 0:
+            continue
+        ww = ww / ww.sum()
+        m = float(np.sum(ww * u[:, j]))
+        v = float(np.sum(ww * (u[:, j] - m) ** 2))
+        m = min(max(m, 1e-6), 1 - 1e-6)
+        v = max(v, 1e-10)
+        m0 = a[j] / (a[j] + b[j])
+        v0 = a[j] * b[j] / ((a[j] + b[j]) ** 2 * (a[j] + b[j] + 1))
+        m = smoothing * m + (1 - smoothing) * m0
+        sdv = smoothing * math.sqrt(v) + (1 - smoothing) * math.sqrt(v0)
+        v = min(sdv**2, 0.99 * m * (1 - m))
+        common = m * (1 - m) / v - 1.0
+        a[j], b[j] = max(m * common, 1e-3), max((1 - m) * common, 1e-3)
+    probs = []
+    for c, ch in enumerate(sp.choices):
+        f = np.bincount(k[:, c], weights=w, minlength=len(ch.probs))
+        f = f / f.sum() if f.sum() > 0 else prop.probs[c]
+        p = smoothing * f + (1 - smoothing) * prop.probs[c]
+        p = 0.98 * p + 0.02 * np.asarray(ch.probs)  # every option keeps some mass
+        probs.append(p / p.sum())
+    return Proposal(a, b, probs, prop.defensive, sp)
+
+
+# --- simulation -----------------------------------------------------------------------------
+Simulator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def simulator(scenario: Scenario, controllers: Mapping[int, Controller],
+              batch: int = 4096) -> Simulator:
+    """A function from initial states (n, N, 3) to (NMAC of the primary aircraft (n,) bool,
+    its minimum separation (n,) m), flown by :func:`run_batched`."""
+    i0 = primary_aircraft(scenario)
+
+    def sim(init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = init.shape[0]
+        res = run_batched(scenario, np.arange(n), controllers, batch=batch, initial_states=init)
+        return res.outcome[:, i0] == COLLISION, res.metric("min_d_sep", i0).copy()
+
+    return sim
+
+
+def r_nmac(scenario: Scenario) -> float:
+    """The NMAC distance of the primary aircraft (m): the smallest sum of collision radii."""
+    i0 = primary_aircraft(scenario)
+    r = scenario.aircraft[i0].r_collision
+    return min(r + ac.r_collision for j, ac in enumerate(scenario.aircraft) if j != i0)
+
+
+@dataclass
+class Sample:
+    """Episodes drawn from a proposal: coordinates, log densities, outcome and score."""
+
+    stage: np.ndarray
+    u: np.ndarray
+    k: np.ndarray
+    log_p: np.ndarray
+    log_q: np.ndarray
+    nmac: np.ndarray
+    score: np.ndarray
+    init: np.ndarray
+
+    @property
+    def weight(self) -> np.ndarray:
+        return np.exp(self.log_p - self.log_q)
+
+    @staticmethod
+    def concat(parts: list[Sample]) -> Sample:
+        return Sample(*(np.concatenate([getattr(p, f) for p in parts])
+                        for f in ("stage", "u", "k", "log_p", "log_q", "nmac", "score", "init")))
+
+
+def draw(space: EncounterSpace, prop: Proposal, sim: Simulator, rng: np.random.Generator,
+         n: int, stage: int) -> Sample:
+    """``n`` episodes from ``prop``, flown by ``sim``."""
+    u, k = prop.sample(rng, n)
+    init = space.states(u, k)
+    nmac, score = sim(init)
+    return Sample(np.full(n, stage), u, k, space.log_nominal(u, k), prop.log_density(u, k),
+                  nmac, score, init)
+
+
+@dataclass
+class CEResult:
+    """The cross-entropy stages: the final proposal, the levels and every episode flown."""
+
+    proposal: Proposal
+    levels: list[float]
+    samples: Sample
+    reached: bool
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+
+def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
+                  rng: np.random.Generator, n_stage: int = 2000, rho: float = 0.1,
+                  max_stages: int = 10, smoothing: float = 0.7,
+                  defensive: float = 0.1) -> CEResult:
+    """Adapt the proposal towards ``score <= threshold`` (Rubinstein's multilevel CE).
+
+    Stage t draws ``n_stage`` episodes from the current proposal; the level is
+    ``gamma_t = max(threshold, rho-quantile of the scores)``; the elite (score <= gamma_t) with
+    likelihood-ratio weights p / q refits the proposal (smoothed). It stops after the stage
+    whose level reached ``threshold`` (its elite: the failures themselves) or ``max_stages``.
+    """
+    prop = space.nominal()
+    parts: list[Sample] = []
+    levels: list[float] = []
+    history: list[dict[str, Any]] = []
+    reached = False
+    for t in range(max_stages):
+        s = draw(space, prop, sim, rng, n_stage, t)
+        parts.append(s)
+        gamma = max(threshold, float(np.quantile(s.score, rho)))
+        elite = (s.score <= gamma) | s.nmac
+        if gamma <= threshold:
+            elite = s.nmac
+        levels.append(gamma)
+        history.append({"stage": t, "episodes": n_stage, "level_m": gamma,
+                        "nmac": int(s.nmac.sum()), "elite": int(elite.sum())})
+        if not elite.any():
+            break
+        prop = _fit(prop, s.u[elite], s.k[elite], s.weight[elite], smoothing)
+        prop.defensive = defensive
+        if gamma <= threshold and elite.sum() >= max(10, int(rho * n_stage / 4)):
+            reached = True
+            break
+    return CEResult(prop, levels, Sample.concat(parts), reached, history)
+
+
+# --- the estimate ---------------------------------------------------------------------------
+@dataclass
+class Estimate:
+    """Importance-sampling estimate of P(NMAC) from ``n`` episodes of one proposal.
+
+    Attributes:
+        p: the estimate, mean of w I.
+        se: its standard error, sd(w I) / sqrt(n).
+        cv: se / p (relative error; None when p = 0).
+        ci95: p -+ 1.96 se, the lower end clipped at 0.
+        ess: effective sample size of all weights, (sum w)^2 / sum w^2.
+        ess_failures: of the failures' weights, (sum w I)^2 / sum (w I)^2.
+        failures: episodes with an NMAC.
+        max_weight_share: the largest single share of sum w I (1: one episode decides it).
+    """
+
+    p: float
+    se: float
+    cv: float | None
+    ci95: tuple[float, float]
+    n: int
+    failures: int
+    ess: float
+    ess_failures: float
+    max_weight_share: float
+    mean_weight: float
+
+    @staticmethod
+    def of(sample: Sample, alpha: float = 0.05) -> Estimate:
+        w = sample.weight
+        y = w * sample.nmac
+        n = int(y.shape[0])
+        p = float(y.mean())
+        se = float(y.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
+        z = float(stats.norm.ppf(1 - alpha / 2))
+        ys = float(y.sum())
+        return Estimate(
+            p=p, se=se, cv=se / p if p > 0 else None,
+            ci95=(max(0.0, p - z * se), p + z * se), n=n, failures=int(sample.nmac.sum()),
+            ess=float(w.sum() ** 2 / np.sum(w**2)),
+            ess_failures=float(ys**2 / np.sum(y**2)) if ys > 0 else 0.0,
+            max_weight_share=float(y.max() / ys) if ys > 0 else 0.0,
+            mean_weight=float(w.mean()),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "p_nmac": self.p, "se": self.se, "cv": self.cv,
+            "relative_half_width": None if self.cv is None else 1.959963984540054 * self.cv,
+            "p_nmac_ci95": list(self.ci95), "episodes": self.n, "failures": self.failures,
+            "ess": self.ess, "ess_failures": self.ess_failures,
+            "max_weight_share": self.max_weight_share, "mean_weight": self.mean_weight,
+        }
+
+    def crude_equivalent(self) -> float | None:
+        """Crude Monte-Carlo episodes for the same relative error: (1 - p) / (p cv^2)."""
+        if not self.cv or self.p <= 0:
+            return None
+        return (1 - self.p) / (self.p * self.cv**2)
+
+
+@dataclass
+class ImportanceRun:
+    """What :func:`estimate` did: the CE stages, the final sample and its estimate."""
+
+    ce: CEResult
+    final: Sample
+    estimate: Estimate
+    threshold: float
+
+
+def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: int,
+             rng: np.random.Generator, stage_fraction: float = 0.3, n_stage: int | None = None,
+             rho: float = 0.1, defensive: float = 0.1, max_stages: int = 10) -> ImportanceRun:
+    """CE adaptation with at most ``stage_fraction`` of ``budget`` episodes, then
+    importance sampling with the rest from the final proposal (a fresh sample, so the estimate
+    does not reuse the episodes that chose the proposal)."""
+    if budget < 100:
+        raise ValueError(f"budget must be >= 100 episodes, got {budget}")
+    if n_stage is None:
+        n_stage = max(200, min(5000, int(stage_fraction * budget / max_stages * 2)))
+    stages = max(1, min(max_stages, int(stage_fraction * budget) // n_stage))
+    ce = cross_entropy(space, sim, threshold, rng, n_stage=n_stage, rho=rho,
+                       max_stages=stages, defensive=defensive)
+    n_final = budget - ce.samples.stage.shape[0]
+    final = draw(space, ce.proposal, sim, rng, n_final, -1)
+    return ImportanceRun(ce, final, Estimate.of(final), threshold)
