@@ -28,7 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("acas_marl.cli.render", "write a GIF of one encounter"),
     "scenario": ("acas_marl.cli.scenario", "list, show and validate scenario files"),
     "estimate": ("acas_marl.cli.estimate", "rare-event P(NMAC): cross-entropy importance sampling"),
-    "stress": ("acas_marl.cli.stress", "search the most likely NMAC encounters; write them replayable"),
+    "stress": ("acas_marl.cli.stress", "find likely NMAC encounters, write them replayable"),
 }
 
 

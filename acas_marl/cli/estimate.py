@@ -202,7 +202,7 @@ def warnings(result: ImportanceRun) -> list[str]:
     """When not to trust the estimate (docs/rare_events.md#when-to-trust-it)."""
     est = result.estimate
     out = []
-    if not result.ce.reached:
+    if not result.ce.reached and est.failures < 100:
         out.append("the CE stages did not reach the NMAC level: the proposal may miss failure "
                    "regions; raise --budget or --stage-fraction")
     if est.failures == 0:

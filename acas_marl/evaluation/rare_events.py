@@ -8,9 +8,9 @@ An encounter of a scenario is a deterministic function of a parameter vector: ev
 U(0, 1) and ``k_c`` has the scenario's weights, which is exactly the distribution
 :meth:`Scenario.sample_encounter` draws from (not the same draws: a different generator use).
 
-:func:`cross_entropy` adapts a proposal (:class:`Proposal`: one Beta per continuous coordinate,
-one categorical per choice, mixed with the nominal distribution as a defensive component)
-towards NMAC, with the minimum separation as the score and levels quantile-adapted as in
+:func:`cross_entropy` adapts a proposal (:class:`Proposal`: one truncated normal per continuous
+coordinate, one categorical per choice, mixed with the nominal distribution as a defensive
+component) towards NMAC, with the minimum separation as the score and levels quantile-adapted as in
 Rubinstein's CE for rare events; :func:`estimate` then draws a fresh sample from the final
 proposal and returns the importance-weighted P(NMAC) with its standard error, coefficient of
 variation, effective sample sizes and a 95 % interval (:class:`Estimate`). docs/rare_events.md
@@ -171,8 +171,8 @@ class EncounterSpace:
         return out
 
     def nominal(self) -> Proposal:
-        """The nominal distribution as a proposal (Beta(1, 1) and the scenario's weights)."""
-        return Proposal(np.ones(self.d), np.ones(self.d),
+        """The nominal distribution as a proposal (U(0, 1) and the scenario's weights)."""
+        return Proposal(np.full(self.d, _U_MEAN), np.full(self.d, np.inf),
                         [np.asarray(c.probs) for c in self.choices], defensive=0.0, space=self)
 
     def log_nominal(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -184,37 +184,56 @@ class EncounterSpace:
 
 
 # --- the proposal ---------------------------------------------------------------------------
+#: Mean and standard deviation of U(0, 1): where a uniform coordinate's fit starts from.
+_U_MEAN, _U_SD = 0.5, math.sqrt(1.0 / 12.0)
+
+
 @dataclass
 class Proposal:
-    """Independent Beta(a_j, b_j) per continuous coordinate and categorical ``probs[c]`` per
-    choice, mixed with the nominal distribution: q = defensive p + (1 - defensive) q_beta.
+    """Independent truncated normals on [0, 1] (mean ``mu_j``, scale ``sigma_j``; ``sigma_j =
+    inf`` is U(0, 1)) per continuous coordinate and categorical ``probs[c]`` per choice, mixed
+    with the nominal distribution: q = defensive p + (1 - defensive) q_adapted.
 
-    The defensive component bounds every importance weight by 1 / defensive.
+    A truncated normal keeps its density where a failure region meets the edge of a range (a
+    Beta with a shape above 1 vanishes there, which starves the edge of samples and biases the
+    estimate low). The defensive component bounds every importance weight by 1 / defensive.
     """
 
-    a: np.ndarray
-    b: np.ndarray
+    mu: np.ndarray
+    sigma: np.ndarray
     probs: list[np.ndarray]
     defensive: float
     space: EncounterSpace
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        fin = np.isfinite(self.sigma)
+        sig = np.where(fin, self.sigma, 1.0)
+        return fin, (0.0 - self.mu) / sig, (1.0 - self.mu) / sig
 
     def sample(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` draws: u (n, d), k (n, c)."""
         sp = self.space
         nominal = rng.random(n) < self.defensive
-        u = rng.beta(self.a, self.b, size=(n, sp.d)) if sp.d else np.empty((n, 0))
-        if sp.d:
-            u[nominal] = rng.random((int(nominal.sum()), sp.d))
+        u = rng.random((n, sp.d))
+        fin, lo, hi = self._bounds()
+        for j in np.flatnonzero(fin):
+            u[:, j] = stats.truncnorm.rvs(lo[j], hi[j], loc=self.mu[j], scale=self.sigma[j],
+                                          size=n, random_state=rng)
+        u[nominal] = rng.random((int(nominal.sum()), sp.d))
         k = np.empty((n, sp.c), dtype=np.int64)
         for c, ch in enumerate(sp.choices):
             k[:, c] = rng.choice(len(ch.probs), size=n, p=self.probs[c])
             k[nominal, c] = rng.choice(len(ch.probs), size=int(nominal.sum()), p=ch.probs)
-        return np.clip(u, 1e-15, 1.0 - 1e-15), k
+        return np.clip(u, 0.0, 1.0), k
 
-    def log_beta_part(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
+    def log_adapted(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Log density of the adapted component over the coordinates each row uses."""
         used = self.space.used(k)
-        lp = stats.beta.logpdf(u, self.a, self.b) if self.space.d else np.zeros_like(u)
+        lp = np.zeros_like(u)
+        fin, lo, hi = self._bounds()
+        for j in np.flatnonzero(fin):
+            lp[:, j] = stats.truncnorm.logpdf(u[:, j], lo[j], hi[j], loc=self.mu[j],
+                                              scale=self.sigma[j])
         out = np.where(used, lp, 0.0).sum(axis=1)
         for c in range(self.space.c):
             out += np.log(self.probs[c])[k[:, c]]
@@ -222,22 +241,23 @@ class Proposal:
 
     def log_density(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Log density of the mixture (the coordinates not used integrate out of both parts)."""
-        lb = self.log_beta_part(u, k)
+        la = self.log_adapted(u, k)
         ln = self.space.log_nominal(u, k)
         if self.defensive <= 0.0:
-            return lb
-        return np.logaddexp(math.log(self.defensive) + ln, math.log1p(-self.defensive) + lb)
+            return la
+        return np.logaddexp(math.log(self.defensive) + ln, math.log1p(-self.defensive) + la)
 
     def describe(self) -> dict[str, Any]:
         sp = self.space
-        mean = self.a / (self.a + self.b)
-        sd = np.sqrt(self.a * self.b / ((self.a + self.b) ** 2 * (self.a + self.b + 1)))
         return {
+            "family": "truncated normal on [0, 1] per coordinate, categorical per choice",
             "defensive": self.defensive,
             "continuous": [
-                {"coordinate": co.label, "a": float(self.a[j]), "b": float(self.b[j]),
-                 "mean_value": co.low + float(mean[j]) * (co.high - co.low),
-                 "sd_value": float(sd[j]) * (co.high - co.low)}
+                {"coordinate": co.label, "mu": float(self.mu[j]),
+                 "sigma": float(self.sigma[j]) if np.isfinite(self.sigma[j]) else None,
+                 "mu_value": co.low + float(self.mu[j]) * (co.high - co.low),
+                 "sigma_value": float(self.sigma[j]) * (co.high - co.low)
+                 if np.isfinite(self.sigma[j]) else None}
                 for j, co in enumerate(sp.coords)
             ],
             "choices": [{"coordinate": ch.label, "probs": [float(p) for p in self.probs[c]]}
@@ -247,26 +267,21 @@ class Proposal:
 
 def _fit(prop: Proposal, u: np.ndarray, k: np.ndarray, w: np.ndarray,
          smoothing: float) -> Proposal:
-    """Weighted moment fit of the Beta and categorical parts to the elite rows, smoothed."""
+    """Weighted mean and standard deviation of the elite rows (each coordinate over the rows
+    that use it), smoothed with the previous ones; weighted choice frequencies likewise."""
     sp = prop.space
     used = sp.used(k)
-    a, b = prop.a.copy(), prop.b.copy()
+    mu, sigma = prop.mu.copy(), prop.sigma.copy()
     for j in range(sp.d):
         ww = w * used[:, j]
         if ww.sum() <= 0:
             continue
         ww = ww / ww.sum()
         m = float(np.sum(ww * u[:, j]))
-        v = float(np.sum(ww * (u[:, j] - m) ** 2))
-        m = min(max(m, 1e-6), 1 - 1e-6)
-        v = max(v, 1e-10)
-        m0 = a[j] / (a[j] + b[j])
-        v0 = a[j] * b[j] / ((a[j] + b[j]) ** 2 * (a[j] + b[j] + 1))
-        m = smoothing * m + (1 - smoothing) * m0
-        sdv = smoothing * math.sqrt(v) + (1 - smoothing) * math.sqrt(v0)
-        v = min(sdv**2, 0.99 * m * (1 - m))
-        common = m * (1 - m) / v - 1.0
-        a[j], b[j] = max(m * common, 1e-3), max((1 - m) * common, 1e-3)
+        sd = math.sqrt(float(np.sum(ww * (u[:, j] - m) ** 2)))
+        m0, sd0 = (mu[j], sigma[j]) if np.isfinite(sigma[j]) else (_U_MEAN, _U_SD)
+        mu[j] = smoothing * m + (1 - smoothing) * m0
+        sigma[j] = max(smoothing * sd + (1 - smoothing) * sd0, 1e-7)
     probs = []
     for c, ch in enumerate(sp.choices):
         f = np.bincount(k[:, c], weights=w, minlength=len(ch.probs))
@@ -274,7 +289,7 @@ def _fit(prop: Proposal, u: np.ndarray, k: np.ndarray, w: np.ndarray,
         p = smoothing * f + (1 - smoothing) * prop.probs[c]
         p = 0.98 * p + 0.02 * np.asarray(ch.probs)  # every option keeps some mass
         probs.append(p / p.sum())
-    return Proposal(a, b, probs, prop.defensive, sp)
+    return Proposal(mu, sigma, probs, prop.defensive, sp)
 
 
 # --- simulation -----------------------------------------------------------------------------
@@ -347,36 +362,41 @@ class CEResult:
 
 
 def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
-                  rng: np.random.Generator, n_stage: int = 2000, rho: float = 0.1,
-                  max_stages: int = 10, smoothing: float = 0.7,
+                  rng: np.random.Generator, n_stage: int = 1000, rho: float = 0.1,
+                  max_stages: int = 20, smoothing: float = 0.9,
                   defensive: float = 0.1) -> CEResult:
     """Adapt the proposal towards ``score <= threshold`` (Rubinstein's multilevel CE).
 
-    Stage t draws ``n_stage`` episodes from the current proposal; the level is
-    ``gamma_t = max(threshold, rho-quantile of the scores)``; the elite (score <= gamma_t) with
-    likelihood-ratio weights p / q refits the proposal (smoothed). It stops after the stage
-    whose level reached ``threshold`` (its elite: the failures themselves) or ``max_stages``.
+    Stage t draws ``n_stage`` episodes from the current proposal; the level is the
+    ``rho``-quantile of their scores, ``gamma_t``; the elite (score <= gamma_t) with
+    likelihood-ratio weights p / q refits the proposal (smoothed: ``smoothing`` of the new fit,
+    the rest of the old). Once a stage has at least ``max(10, rho n_stage / 2)`` NMACs the
+    level is ``threshold`` itself, the elite is the failures, and that fit ends the search
+    (``reached``); otherwise it ends after ``max_stages``.
     """
     prop = space.nominal()
     parts: list[Sample] = []
     levels: list[float] = []
     history: list[dict[str, Any]] = []
     reached = False
+    enough = max(10, int(rho * n_stage / 2))
     for t in range(max_stages):
         s = draw(space, prop, sim, rng, n_stage, t)
         parts.append(s)
-        gamma = max(threshold, float(np.quantile(s.score, rho)))
-        elite = (s.score <= gamma) | s.nmac
-        if gamma <= threshold:
-            elite = s.nmac
+        n_fail = int(s.nmac.sum())
+        if n_fail >= enough:
+            gamma, elite = threshold, s.nmac
+        else:
+            gamma = max(threshold, float(np.quantile(s.score, rho)))
+            elite = (s.score <= gamma) | s.nmac
         levels.append(gamma)
         history.append({"stage": t, "episodes": n_stage, "level_m": gamma,
-                        "nmac": int(s.nmac.sum()), "elite": int(elite.sum())})
+                        "nmac": n_fail, "elite": int(elite.sum())})
         if not elite.any():
             break
         prop = _fit(prop, s.u[elite], s.k[elite], s.weight[elite], smoothing)
         prop.defensive = defensive
-        if gamma <= threshold and elite.sum() >= max(10, int(rho * n_stage / 4)):
+        if n_fail >= enough:
             reached = True
             break
     return CEResult(prop, levels, Sample.concat(parts), reached, history)
@@ -455,14 +475,15 @@ class ImportanceRun:
 
 def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: int,
              rng: np.random.Generator, stage_fraction: float = 0.3, n_stage: int | None = None,
-             rho: float = 0.1, defensive: float = 0.1, max_stages: int = 10) -> ImportanceRun:
-    """CE adaptation with at most ``stage_fraction`` of ``budget`` episodes, then
-    importance sampling with the rest from the final proposal (a fresh sample, so the estimate
-    does not reuse the episodes that chose the proposal)."""
+             rho: float = 0.1, defensive: float = 0.1, max_stages: int = 20) -> ImportanceRun:
+    """CE adaptation with at most ``stage_fraction`` of ``budget`` episodes (stages of
+    ``n_stage``, by default that share / 15, 200 to 2000), then importance sampling with the
+    rest from the final proposal (a fresh sample: the estimate does not reuse the episodes
+    that chose the proposal, so it is unbiased whatever they were)."""
     if budget < 100:
         raise ValueError(f"budget must be >= 100 episodes, got {budget}")
     if n_stage is None:
-        n_stage = max(200, min(5000, int(stage_fraction * budget / max_stages * 2)))
+        n_stage = max(200, min(2000, int(stage_fraction * budget / 15)))
     stages = max(1, min(max_stages, int(stage_fraction * budget) // n_stage))
     ce = cross_entropy(space, sim, threshold, rng, n_stage=n_stage, rho=rho,
                        max_stages=stages, defensive=defensive)

@@ -1,0 +1,147 @@
+"""Rare-event estimation (acas_marl.evaluation.rare_events) and stress testing (issue 15)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from acas_marl.cli import main
+from acas_marl.evaluation.engine import baseline_controllers, encounters, run_reference
+from acas_marl.evaluation.rare_events import (
+    EncounterSpace,
+    Estimate,
+    cross_entropy,
+    estimate,
+    r_nmac,
+    simulator,
+)
+from acas_marl.evaluation.stress import find_failures, replay_scenario
+from acas_marl.sim.core import COLLISION
+from acas_marl.sim.scenario import paper
+from acas_marl.sim.scenario_io import load_scenario, resolve_scenario, save_scenario
+
+
+def test_space_of_paper_and_its_mapping() -> None:
+    sc = paper()
+    sp = EncounterSpace(sc)
+    assert sp.labels() == ["a0.psi", "a1[0].psi", "a1[1].psi", "a1.choice"]
+    init = sp.states(np.array([[0.5, 0.0, 1.0]]), np.array([[1]]))
+    assert init[0, 0].tolist() == pytest.approx([9.6, 100.0, 0.0])  # on the goal bearing
+    assert init[0, 1].tolist() == pytest.approx([310.4, 9.6, 175.0])  # SE corner, psi high
+    assert sp.used(np.array([[0], [1]])).tolist() == [[True, True, False], [True, False, True]]
+
+
+def test_nominal_distribution_is_the_scenarios() -> None:
+    """States built from nominal (u, k) have the distribution sample_encounter draws."""
+    sc = paper()
+    sp = EncounterSpace(sc)
+    u, k = sp.nominal().sample(np.random.default_rng(3), 20000)
+    a = sp.states(u, k)
+    b = encounters(sc, np.arange(20000))
+    rel = lambda s: (s[:, 0, 2] + 180.0) % 360.0 - 180.0  # noqa: E731
+    assert stats.ks_2samp(rel(a), rel(b)).pvalue > 1e-3
+    assert stats.ks_2samp(a[:, 1, 2], b[:, 1, 2]).pvalue > 1e-3
+    assert stats.ks_2samp(a[:, 1, 1], b[:, 1, 1]).pvalue > 1e-3
+    nominal = sp.nominal()
+    assert np.allclose(nominal.log_density(u, k), sp.log_nominal(u, k))
+
+
+def test_relative_start_is_refused() -> None:
+    sc = resolve_scenario("random_encounters")
+    with pytest.raises(ValueError, match="relative start"):
+        EncounterSpace(sc)
+
+
+def _toy(space: EncounterSpace):  # type: ignore[no-untyped-def]
+    """A known rare event: ownship offset in [-3, -2.99] deg, NE traffic psi in [215.9, 216]."""
+    def sim(init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        off = (init[:, 0, 2] + 180.0) % 360.0 - 180.0
+        ne = init[:, 1, 1] > 100.0
+        d1 = np.maximum(off - (-2.99), 0.0) / 6.0
+        d2 = np.where(ne, np.abs(init[:, 1, 2] - 215.95) - 0.05,
+                      10.0 + np.abs(init[:, 1, 2] - 145.0)).clip(0.0) / 60.0
+        score = 19.2 * (1.0 + d1 + d2) - 1e-9
+        return (d1 <= 0) & (d2 <= 0), score
+
+    return sim, (0.01 / 6.0) * 0.5 * (0.1 / 60.0)
+
+
+def test_importance_sampling_covers_a_known_rare_probability() -> None:
+    sp = EncounterSpace(paper())
+    sim, p_true = _toy(sp)
+    covered = 0
+    for seed in range(5):
+        run = estimate(sp, sim, 19.2, 30000, np.random.default_rng(seed), max_stages=20)
+        est = run.estimate
+        assert run.ce.reached
+        assert est.cv is not None and est.cv < 0.2
+        covered += est.ci95[0] <= p_true <= est.ci95[1]
+    assert covered >= 4  # a 95 % interval; 5 runs
+
+
+def test_estimate_of_the_straight_flight_baseline() -> None:
+    """P(NMAC) of straight flight on paper: 0.2299 (10^6 brute force, docs/rare_events.md)."""
+    sc = paper()
+    sp = EncounterSpace(sc)
+    sim = simulator(sc, baseline_controllers(sc))
+    run = estimate(sp, sim, r_nmac(sc), 4000, np.random.default_rng(0))
+    est = run.estimate
+    assert est.ci95[0] <= 0.2299 <= est.ci95[1]
+    assert est.ess_failures > 0.2 * est.failures
+
+
+def test_estimate_from_weights_and_degenerate_case() -> None:
+    sp = EncounterSpace(paper())
+    sim, _ = _toy(sp)
+    ce = cross_entropy(sp, sim, 19.2, np.random.default_rng(0), n_stage=200, max_stages=1)
+    e = Estimate.of(ce.samples)
+    assert e.failures == 0 and e.p == 0.0 and e.cv is None
+    assert e.to_dict()["relative_half_width"] is None
+
+
+def test_stress_finds_and_replays_a_straight_flight_nmac(tmp_path: Path) -> None:
+    sc = paper()
+    sp = EncounterSpace(sc)
+    ctrls = baseline_controllers(sc)
+    res = find_failures(sp, simulator(sc, ctrls), r_nmac(sc), 500, np.random.default_rng(0),
+                        top=2)
+    assert res.failures
+    f = res.failures[0]
+    assert f.log_p == pytest.approx(math.log(0.5))
+    path = save_scenario(replay_scenario(sc, f.init, "replay"), tmp_path / "f.yaml")
+    loaded = load_scenario(path)
+    ref = run_reference(loaded, [0, 7], baseline_controllers(loaded))
+    assert (ref.outcome[:, 0] == COLLISION).all()  # any seed: the starts are fixed
+    assert ref.metric("min_d_sep", 0)[0] == pytest.approx(f.min_d_sep, abs=1e-6)
+
+
+def test_stress_cli_writes_replayable_failures(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "stress"
+    assert main(["stress", "--policy", "baseline", "--budget", "400", "--top", "2",
+                 "--out", str(out)]) == 0
+    report = json.loads((out / "stress.json").read_text())
+    assert report["failures"] and all(r["replayed_nmac"] for r in report["failures"])
+    assert (out / "failure_0.yaml").is_file()
+    assert "acas-marl render --policy baseline --scenario" in capsys.readouterr().out
+
+
+def test_estimate_cli_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "est"
+    assert main(["estimate", "--policy", "baseline", "--budget", "2000", "--seed", "1",
+                 "--out", str(out)]) == 0
+    assert "P(NMAC) =" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    with open(out / "episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == summary["episodes_total"] == 2000
+    final = [r for r in rows if r["stage"] == "-1"]
+    p = sum(float(r["weight"]) * int(r["nmac"]) for r in final) / len(final)
+    assert p == pytest.approx(summary["estimate"]["p_nmac"], rel=1e-12)
+    assert main(["estimate", "--policy", "baseline", "--budget", "50"]) == 2
