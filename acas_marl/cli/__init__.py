@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plot": ("acas_marl.cli.plot", "the paper's figures from a run or evaluation directory"),
     "render": ("acas_marl.cli.render", "write a GIF of one encounter"),
     "scenario": ("acas_marl.cli.scenario", "list, show and validate scenario files"),
+    "avoiders": ("acas_marl.cli.avoiders", "the scripted avoiders; solve the MDP logic's tables"),
     "estimate": ("acas_marl.cli.estimate", "rare-event P(NMAC): cross-entropy importance sampling"),
     "stress": ("acas_marl.cli.stress", "find likely NMAC encounters, write them replayable"),
 }

@@ -23,8 +23,8 @@ TRAFFIC_KEYS = ("traffic_x", "traffic_y", "traffic_psi", "traffic_status")
 
 @njit(cache=True, error_model="numpy")
 def wrap_pi(a: float) -> float:
-    """An angle (rad) wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """An angle (rad) wrapped to [-pi, pi) (up to rounding at the ends)."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
 
 @njit(cache=True, error_model="numpy")

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from acas_marl.sim.avoiders.common import Avoider, heading_action
-from acas_marl.sim.avoiders.mdp_table import COC, MDPParams, MDPTable, get_table, interp
+from acas_marl.sim.avoiders.mdp_table import COC, MDPParams, MDPTable, get_table, interp_max
 from acas_marl.sim.core import ACTIVE
 from acas_marl.sim.scenario import AircraftSpec, Scenario
 
@@ -82,11 +82,7 @@ def mdp_kernel(
                 continue
             th = math.atan2(-sn * dx + c * dy, c * dx + sn * dy)
             ps = math.radians(tpsi_deg[b, j]) - psi
-            tab = tables[table_of[j]]
-            for a in range(n_a):
-                q = interp(tab, a, r_grid, r, th, ps)
-                if q > worst[a]:
-                    worst[a] = q
+            interp_max(tables[table_of[j]], r_grid, r, th, ps, worst)
         best = 0
         best_q = math.inf
         for a in range(n_a):
@@ -102,8 +98,31 @@ def mdp_kernel(
             out[b] = fractions[best]
 
 
+def pair_params(scenario: Scenario, own: int, other: int,
+                overrides: Mapping[str, Any] | None = None) -> MDPParams:
+    """The model of aircraft ``own`` against aircraft ``other`` of ``scenario``: their speeds,
+    limits and NMAC radius, the other settings from ``overrides`` or the defaults."""
+    a, b = scenario.aircraft[own], scenario.aircraft[other]
+    return MDPParams(v_own=a.speed, v_int=b.speed, a_max_own=a.a_lat_max,
+                     a_max_int=b.a_lat_max, r_nmac=a.r_collision + b.r_collision,
+                     **dict(overrides or {}))
+
+
+def scenario_params(scenario: Scenario,
+                    overrides: Mapping[str, Any] | None = None) -> list[MDPParams]:
+    """The distinct models any aircraft of ``scenario`` flying ``mdp`` needs."""
+    out: dict[str, MDPParams] = {}
+    n = len(scenario.aircraft)
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                p = pair_params(scenario, i, j, overrides)
+                out.setdefault(p.key(), p)
+    return list(out.values())
+
+
 class MDP(Avoider):
-    """The MDP logic (module docstring).
+    """ACAS Xu-style advisories from a solved MDP cost table (see the module docstring).
 
     Args:
         params: model settings other than the aircraft pair's speeds, limits and NMAC radius,
@@ -137,13 +156,6 @@ class MDP(Avoider):
         self.progress = progress
         self._prev = np.zeros(0, dtype=np.int64)
 
-    def pair_params(self, scenario: Scenario, own: int, other: int) -> MDPParams:
-        """The model of aircraft ``own`` against aircraft ``other`` of ``scenario``."""
-        a, b = scenario.aircraft[own], scenario.aircraft[other]
-        return MDPParams(v_own=a.speed, v_int=b.speed, a_max_own=a.a_lat_max,
-                         a_max_int=b.a_lat_max, r_nmac=a.r_collision + b.r_collision,
-                         **self.overrides)
-
     def bind(self, aircraft: AircraftSpec, scenario: Scenario) -> None:
         super().bind(aircraft, scenario)
         keys: dict[str, int] = {}
@@ -152,7 +164,7 @@ class MDP(Avoider):
         for j in range(len(scenario.aircraft)):
             if j == self.index:
                 continue
-            p = self.pair_params(scenario, self.index, j)
+            p = pair_params(scenario, self.index, j, self.overrides)
             if p.key() not in keys:
                 keys[p.key()] = len(tables)
                 tables.append(get_table(p, self.cache, self.build, self.progress))

@@ -263,6 +263,56 @@ def interp(
     return (1 - fr) * v0 + fr * v1
 
 
+@njit(cache=True, error_model="numpy")
+def interp_max(
+    V: np.ndarray, r_grid: np.ndarray, r: float, th: float, ps: float, out: np.ndarray
+) -> None:
+    """``out[a] = max(out[a], V[..., a] at (r, theta, psi))`` for every a (the interpolation of
+    :func:`interp`, its weights computed once)."""
+    n_r = r_grid.shape[0]
+    if r >= r_grid[n_r - 1]:
+        for a in range(out.shape[0]):
+            out[a] = max(out[a], 0.0)
+        return
+    lo = 0
+    hi = n_r - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if r_grid[mid] <= r:
+            lo = mid
+        else:
+            hi = mid
+    i = lo
+    fr = (r - r_grid[i]) / (r_grid[i + 1] - r_grid[i])
+    n_t = V.shape[1]
+    n_p = V.shape[2]
+    u = (th / (2.0 * math.pi)) % 1.0 * n_t
+    jt = int(u)
+    ft = u - jt
+    jt = jt % n_t
+    jt1 = (jt + 1) % n_t
+    w = (ps / (2.0 * math.pi)) % 1.0 * n_p
+    jp = int(w)
+    fp = w - jp
+    jp = jp % n_p
+    jp1 = (jp + 1) % n_p
+    w000 = (1 - fr) * (1 - ft) * (1 - fp)
+    w001 = (1 - fr) * (1 - ft) * fp
+    w010 = (1 - fr) * ft * (1 - fp)
+    w011 = (1 - fr) * ft * fp
+    w100 = fr * (1 - ft) * (1 - fp)
+    w101 = fr * (1 - ft) * fp
+    w110 = fr * ft * (1 - fp)
+    w111 = fr * ft * fp
+    for a in range(out.shape[0]):
+        q = (w000 * V[i, jt, jp, a] + w001 * V[i, jt, jp1, a]
+             + w010 * V[i, jt1, jp, a] + w011 * V[i, jt1, jp1, a]
+             + w100 * V[i + 1, jt, jp, a] + w101 * V[i + 1, jt, jp1, a]
+             + w110 * V[i + 1, jt1, jp, a] + w111 * V[i + 1, jt1, jp1, a])
+        if q > out[a]:
+            out[a] = q
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def sweep(
     V: np.ndarray, Vn: np.ndarray, C: np.ndarray, r_grid: np.ndarray, nxt: np.ndarray,

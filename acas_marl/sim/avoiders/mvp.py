@@ -142,7 +142,7 @@ def mvp_kernel(
 
 
 class MVP(Avoider):
-    """Modified Voltage Potential conflict resolution, heading only (module docstring).
+    """Modified Voltage Potential conflict resolution, heading only (see the module docstring).
 
     Args:
         r_pz: protected radius (m); None: the scenario's D_safe of this aircraft

@@ -13,9 +13,11 @@ it. The target heading is the free one nearest the goal bearing; it is found exa
 a grid: the goal bearing if free, else one of the boundaries of the blocked sets, which are
 the headings where w runs along a cone edge (V sin(theta - phi_e) = e x v_j for the two edge
 directions e) or ends on the disc at T (|V u(theta) - v_j - r / T| = R / T), each tried
-``1e-6`` rad either side. Ties go to the heading nearer the current one. Where nothing is
-free (inside the protected zone, or surrounded), the target is the heading with the largest
-smallest miss, tried also on a 5-degree grid. The aircraft turns towards the target at most
+``1e-6`` rad either side. Ties go to the heading nearer the current one. Inside another
+aircraft's protected zone its radius shrinks to 0.999 times the separation (no heading can
+leave the zone at once; a free one then does not come closer within T). Where nothing is
+free (surrounded), the target is the heading with the largest smallest miss, tried also on a
+5-degree grid. The aircraft turns towards the target at most
 at ``a_lat_max`` (the heading loop of :mod:`acas_marl.sim.avoiders.common`).
 """
 
@@ -27,13 +29,14 @@ from collections.abc import Mapping
 import numpy as np
 from numba import njit
 
-from acas_marl.sim.avoiders.common import Avoider, heading_action, wrap_pi
+from acas_marl.sim.avoiders.common import Avoider, heading_action
 from acas_marl.sim.core import ACTIVE
 from acas_marl.sim.scenario import AircraftSpec, Scenario
 
 _EPS = 1e-6  # rad: how far beyond a blocked set's boundary a candidate lies
 _GRID = 72  # headings tried where no boundary candidate is free
 _TIE = 1e-3  # weight of the turn from the current heading in the choice among free headings
+_INSIDE = 1.0 - 1e-3  # inside the protected zone, the radius is this times the separation
 
 
 @njit(cache=True, error_model="numpy")
@@ -49,15 +52,14 @@ def miss(rx: float, ry: float, wx: float, wy: float, t_la: float) -> float:
 
 @njit(cache=True, error_model="numpy")
 def _worst_miss(
-    theta: float, v: float, rx: np.ndarray, ry: np.ndarray, vjx: np.ndarray, vjy: np.ndarray,
-    rad: np.ndarray, n: int, t_la: float,
+    ux: float, uy: float, v: float, rx: np.ndarray, ry: np.ndarray, vjx: np.ndarray,
+    vjy: np.ndarray, rad: np.ndarray, n: int, t_la: float,
 ) -> float:
-    """min over the ``n`` intruders of miss - R (>= 0: the heading is free)."""
-    ux = v * math.cos(theta)
-    uy = v * math.sin(theta)
+    """min over the ``n`` intruders of miss - R for the heading of unit vector ``u`` (>= 0:
+    the heading is free)."""
     worst = math.inf
     for k in range(n):
-        m = miss(rx[k], ry[k], ux - vjx[k], uy - vjy[k], t_la) - rad[k]
+        m = miss(rx[k], ry[k], v * ux - vjx[k], v * uy - vjy[k], t_la) - rad[k]
         worst = min(worst, m)
     return worst
 
@@ -65,77 +67,103 @@ def _worst_miss(
 @njit(cache=True, error_model="numpy")
 def _boundaries(
     rx: float, ry: float, vjx: float, vjy: float, v: float, r: float, t_la: float,
-    cand: np.ndarray, n: int,
+    cx: np.ndarray, cy: np.ndarray, n: int,
 ) -> int:
-    """Append the boundary headings of one intruder's blocked set to ``cand[n:]``."""
+    """Append the unit vectors of the boundary headings of one intruder's blocked set at
+    index ``n`` (no trigonometry: the geometry gives their cosines and sines)."""
     d = math.sqrt(rx * rx + ry * ry)
     if d > r:  # the two edges of the collision cone
-        alpha = math.asin(r / d)
-        phi_r = math.atan2(ry, rx)
+        sa = r / d
+        ca = math.sqrt(1.0 - sa * sa)
         for s in (-1.0, 1.0):
-            phi_e = phi_r + s * alpha
-            c = math.cos(phi_e) * vjy - math.sin(phi_e) * vjx  # e x v_j
-            k = c / v
+            ex = (rx * ca - s * ry * sa) / d  # e: r / d rotated by s asin(r / d)
+            ey = (ry * ca + s * rx * sa) / d
+            k = (ex * vjy - ey * vjx) / v  # (e x v_j) / V = sin(theta - phi_e)
             if -1.0 <= k <= 1.0:
-                a = math.asin(k)
-                cand[n] = phi_e + a
-                cand[n + 1] = phi_e + math.pi - a
+                ck = math.sqrt(1.0 - k * k)
+                cx[n] = ex * ck - ey * k  # theta = phi_e + asin(k)
+                cy[n] = ey * ck + ex * k
+                cx[n + 1] = -ex * ck - ey * k  # theta = phi_e + pi - asin(k)
+                cy[n + 1] = -ey * ck + ex * k
                 n += 2
     qx = vjx + rx / t_la  # the disc at the look-ahead: |V u - q| = r / t_la
     qy = vjy + ry / t_la
     qn = math.sqrt(qx * qx + qy * qy)
     if qn > 0.0:
-        k = (v * v + qn * qn - (r / t_la) ** 2) / (2.0 * v * qn)
+        k = (v * v + qn * qn - (r / t_la) ** 2) / (2.0 * v * qn)  # cos(theta - phi_q)
         if -1.0 <= k <= 1.0:
-            a = math.acos(k)
-            phi_q = math.atan2(qy, qx)
-            cand[n] = phi_q + a
-            cand[n + 1] = phi_q - a
+            sk = math.sqrt(1.0 - k * k)
+            ux = qx / qn
+            uy = qy / qn
+            cx[n] = ux * k - uy * sk
+            cy[n] = uy * k + ux * sk
+            cx[n + 1] = ux * k + uy * sk
+            cy[n + 1] = uy * k - ux * sk
             n += 2
     return n
+
+
+_CE = math.cos(_EPS)
+_SE = math.sin(_EPS)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _cost(ux: float, uy: float, gx: float, gy: float, hx: float, hy: float) -> float:
+    """How far heading u is from the goal direction g, ``1 - cos``, which orders headings as
+    the angle does; a tie goes to the heading nearer the current one h."""
+    return 1.0 - (ux * gx + uy * gy) + _TIE * (1.0 - (ux * hx + uy * hy))
 
 
 @njit(cache=True, error_model="numpy")
 def vo_target(
     psi: float, phi: float, v: float, rx: np.ndarray, ry: np.ndarray, vjx: np.ndarray,
-    vjy: np.ndarray, rad: np.ndarray, n: int, t_la: float, cand: np.ndarray,
+    vjy: np.ndarray, rad: np.ndarray, n: int, t_la: float, cx: np.ndarray, cy: np.ndarray,
+    cost: np.ndarray,
 ) -> tuple[float, bool]:
-    """The target heading (rad) and whether it is free, against ``n`` intruders."""
-    if n == 0 or _worst_miss(phi, v, rx, ry, vjx, vjy, rad, n, t_la) >= 0.0:
+    """The target heading (rad) and whether it is free, against ``n`` intruders (``cx``,
+    ``cy``, ``cost``: work arrays of 6 per intruder)."""
+    gx = math.cos(phi)
+    gy = math.sin(phi)
+    if n == 0 or _worst_miss(gx, gy, v, rx, ry, vjx, vjy, rad, n, t_la) >= 0.0:
         return phi, True
+    hx = math.cos(psi)
+    hy = math.sin(psi)
     m = 0
     for k in range(n):
-        m = _boundaries(rx[k], ry[k], vjx[k], vjy[k], v, rad[k], t_la, cand, m)
-    best = phi
-    best_cost = math.inf
+        m = _boundaries(rx[k], ry[k], vjx[k], vjy[k], v, rad[k], t_la, cx, cy, m)
+    # each boundary, nearest the goal first, either side of it: the first free one wins
     for c in range(m):
-        for s in (-_EPS, _EPS):
-            th = cand[c] + s
-            if _worst_miss(th, v, rx, ry, vjx, vjy, rad, n, t_la) >= 0.0:
-                cost = abs(wrap_pi(th - phi)) + _TIE * abs(wrap_pi(th - psi))
-                if cost < best_cost:
-                    best_cost = cost
-                    best = th
-    if best_cost < math.inf:
-        return best, True
-    # nothing free: the largest smallest miss, over the candidates and a grid
+        cost[c] = _cost(cx[c], cy[c], gx, gy, hx, hy)
+    for _ in range(m):
+        c = int(np.argmin(cost[:m]))
+        ca, sa = cx[c], cy[c]
+        s = 1.0 if ca * gy - sa * gx > 0.0 else -1.0  # the side towards the goal first
+        for side in (s, -s):
+            ux = ca * _CE - side * sa * _SE
+            uy = sa * _CE + side * ca * _SE
+            if _worst_miss(ux, uy, v, rx, ry, vjx, vjy, rad, n, t_la) >= 0.0:
+                return math.atan2(uy, ux), True
+        cost[c] = math.inf
+    # nothing free: the largest smallest miss, over the boundaries and a grid
+    bx, by = gx, gy
+    best_cost = math.inf
     best_m = -math.inf
-    for c in range(m + _GRID + 2):
+    for c in range(m + _GRID + 1):
         if c < m:
-            th = cand[c]
+            ux, uy = cx[c], cy[c]
         elif c < m + _GRID:
-            th = 2.0 * math.pi * (c - m) / _GRID
-        elif c == m + _GRID:
-            th = psi
+            a = 2.0 * math.pi * (c - m) / _GRID
+            ux = math.cos(a)
+            uy = math.sin(a)
         else:
-            th = phi
-        w = _worst_miss(th, v, rx, ry, vjx, vjy, rad, n, t_la)
-        cost = abs(wrap_pi(th - phi)) + _TIE * abs(wrap_pi(th - psi))
-        if w > best_m + 1e-9 or (abs(w - best_m) <= 1e-9 and cost < best_cost):
+            ux, uy = hx, hy
+        w = _worst_miss(ux, uy, v, rx, ry, vjx, vjy, rad, n, t_la)
+        cc = _cost(ux, uy, gx, gy, hx, hy)
+        if w > best_m + 1e-9 or (abs(w - best_m) <= 1e-9 and cc < best_cost):
             best_m = w
-            best_cost = cost
-            best = th
-    return best, False
+            best_cost = cc
+            bx, by = ux, uy
+    return math.atan2(by, bx), False
 
 
 @njit(cache=True, error_model="numpy")
@@ -167,7 +195,9 @@ def vo_kernel(
     vjx = np.empty(N)
     vjy = np.empty(N)
     rad = np.empty(N)
-    cand = np.empty(6 * N + 2)
+    cx = np.empty(6 * N + 2)
+    cy = np.empty(6 * N + 2)
+    cost = np.empty(6 * N + 2)
     for b in range(B):
         psi = math.radians(psi_deg[b])
         phi = math.radians(phi_deg[b])
@@ -177,24 +207,25 @@ def vo_kernel(
                 continue
             dx = tx[b, j] - x[b]
             dy = ty[b, j] - y[b]
-            # out of reach within the look-ahead: blocks nothing
-            if math.sqrt(dx * dx + dy * dy) > (v + speeds[j]) * t_la + radius[j]:
+            d = math.sqrt(dx * dx + dy * dy)
+            if d > (v + speeds[j]) * t_la + radius[j]:  # out of reach: blocks nothing
                 continue
             pj = math.radians(tpsi_deg[b, j])
             rx[n] = dx
             ry[n] = dy
             vjx[n] = speeds[j] * math.cos(pj)
             vjy[n] = speeds[j] * math.sin(pj)
-            rad[n] = radius[j]
+            # inside the protected zone: do not come closer than now
+            rad[n] = min(radius[j], _INSIDE * d)
             n += 1
-        th, ok = vo_target(psi, phi, v, rx, ry, vjx, vjy, rad, n, t_la, cand)
-        target[b] = th
+        tgt, ok = vo_target(psi, phi, v, rx, ry, vjx, vjy, rad, n, t_la, cx, cy, cost)
+        target[b] = tgt
         free[b] = ok
-        out[b] = heading_action(psi, th, v, a_max, tau)
+        out[b] = heading_action(psi, tgt, v, a_max, tau)
 
 
 class VO(Avoider):
-    """Velocity-obstacle avoider (module docstring).
+    """Velocity obstacle: the free heading nearest the goal bearing (see the module docstring).
 
     Args:
         radius: protected radius (m); None: the scenario's D_safe of this aircraft
