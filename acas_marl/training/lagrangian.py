@@ -11,8 +11,10 @@ constraint is ``J_c = E[episode cost] <= cost_limit``. Two multiplier updates:
   max(0, J_c - J_c_prev))`` with ``e = J_c - d``.
 
 ``J_c`` is the mean cost of the last ``cost_window`` finished training episodes, measured
-before each policy update. The policy loss is PPO's clipped surrogate of the advantage
-``(A_r - lambda A_c) / (1 + lambda)``, where ``A_r`` and ``A_c`` are the GAE advantages of
+before each policy update; the multiplier stays at ``lambda_init`` (0) for the first
+``warmup_steps`` (a curriculum: the policy first learns to reach its goal, otherwise the early
+random policy's large cost drives it to circle until the timeout). The policy loss is PPO's
+clipped surrogate of the advantage ``(A_r - lambda A_c) / (1 + lambda)``, where ``A_r`` and ``A_c`` are the GAE advantages of
 reward and cost, each standardised over the whole rollout (SB3's own per-minibatch
 normalisation is then skipped, so the ``1 / (1 + lambda)`` scale of those papers is kept).
 
@@ -43,7 +45,7 @@ ALGOS = ("ppo", "ppo-lag", "pid-lag")
 #: Settings of the ``lagrangian`` mapping of a hyperparameter file, with their defaults.
 LAGRANGIAN_DEFAULTS: dict[str, float] = {
     "lambda_init": 0.0, "lambda_lr": 0.05, "kp": 0.05, "ki": 0.01, "kd": 0.05,
-    "cost_gamma": 0.99, "cost_gae_lambda": 0.95, "cost_window": 100,
+    "cost_gamma": 0.99, "cost_gae_lambda": 0.95, "cost_window": 100, "warmup_steps": 0,
 }
 #: Columns of ``RUN/safety.csv``, one row per policy update.
 SAFETY_FIELDS = ("timesteps", "lambda", "ep_cost", "cost_limit", "cost_value", "cost_return",
@@ -350,7 +352,7 @@ def _define() -> Any:
         def train(self) -> None:
             ep_cost = (float(np.mean(self.ep_cost_buffer)) if self.ep_cost_buffer
                        else float("nan"))
-            if self.ep_cost_buffer:
+            if self.ep_cost_buffer and self.num_timesteps > self.lagrangian["warmup_steps"]:
                 lam = self.multiplier.update(ep_cost)
             else:
                 lam = self.multiplier.value
