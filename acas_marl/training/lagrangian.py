@@ -14,8 +14,8 @@ constraint is ``J_c = E[episode cost] <= cost_limit``. Two multiplier updates:
 before each policy update; the multiplier stays at ``lambda_init`` (0) for the first
 ``warmup_steps`` (a curriculum: the policy first learns to reach its goal, otherwise the early
 random policy's large cost drives it to circle until the timeout). The policy loss is PPO's
-clipped surrogate of the advantage ``(A_r - lambda A_c) / (1 + lambda)``, where ``A_r`` and ``A_c`` are the GAE advantages of
-reward and cost, each standardised over the whole rollout (SB3's own per-minibatch
+clipped surrogate of the advantage ``(A_r - lambda A_c) / (1 + lambda)``, where ``A_r`` and
+``A_c`` are the GAE advantages of reward and cost, each standardised over the whole rollout (SB3's own per-minibatch
 normalisation is then skipped, so the ``1 / (1 + lambda)`` scale of those papers is kept).
 
 The cost critic is a separate network with its own Adam optimizer, kept outside
