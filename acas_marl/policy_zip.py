@@ -91,7 +91,7 @@ def read_data(path: str | Path) -> dict[str, Any]:
         raw = _member(archive, p, "data", MAX_DATA_BYTES)
     try:
         data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # deep nesting
         raise UserError(f"policy file {str(p)!r}: its 'data' entry is not JSON "
                         f"({one_line(str(exc), 80)})") from None
     if not isinstance(data, dict):
@@ -288,9 +288,15 @@ def _activation(value: Any, where: str) -> Any:
     return getattr(nn, short)
 
 
+#: The largest network the safe loader builds (it is built before its weights are checked
+#: against policy.pth, so a crafted net_arch must not make it allocate gigabytes).
+MAX_LAYER_UNITS = 4096
+MAX_LAYERS = 16
+
+
 def _layers(x: Any) -> bool:
-    return isinstance(x, list) and all(
-        isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in x)
+    return isinstance(x, list) and len(x) <= MAX_LAYERS and all(
+        isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_LAYER_UNITS for n in x)
 
 
 def _net_arch(value: Any, where: str) -> Any:
@@ -303,8 +309,9 @@ def _net_arch(value: Any, where: str) -> Any:
             _layers(v) for v in value.values()):
         return {k: list(v) for k, v in value.items()}
     raise UserError(f"{where}: net_arch {one_line(repr(value), 80)} is not supported by the "
-                    "safe loader (a list of layer sizes or {pi: [...], vf: [...]}; shared "
-                    "layers of SB3 < 1.8 are not)")
+                    f"safe loader (a list of at most {MAX_LAYERS} layer sizes of at most "
+                    f"{MAX_LAYER_UNITS} units, or {{pi: [...], vf: [...]}}; shared layers of "
+                    "SB3 < 1.8 are not)")
 
 
 def policy_kwargs(data: Mapping[str, Any], where: str) -> dict[str, Any]:

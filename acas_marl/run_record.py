@@ -104,8 +104,8 @@ def _read_json(path: Path) -> Any:
         return json.loads(path.read_text())
     except OSError as exc:
         raise UserError(f"{path}: cannot read it ({exc.strerror or exc})") from None
-    except ValueError as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from None
+    except (ValueError, RecursionError) as exc:  # RecursionError: nested too deeply
+        raise UserError(f"{path}: not valid JSON ({str(exc)[:120]})") from None
 
 
 # --- the run directory --------------------------------------------------------------------------
@@ -226,7 +226,9 @@ class PolicyRecord:
 def training_scenario(policy_path: Path) -> tuple[Scenario | None, str | None]:
     """The scenario the policy file ``policy_path`` was trained on, and where that was read:
     (None, None) when no record lies beside it (see the module docstring for the order)."""
-    run_dirs = [policy_path.parent, policy_path.parent.parent]
+    run_dirs = [policy_path.parent]
+    if policy_path.parent.name == CHECKPOINTS:  # RUN/checkpoints/ckpt_*.zip
+        run_dirs.append(policy_path.parent.parent)
     for cand in [policy_path.with_suffix(".yaml")] + [d / SCENARIO for d in run_dirs]:
         if cand.is_file():
             return load_scenario(cand), str(cand)
@@ -235,7 +237,7 @@ def training_scenario(policy_path: Path) -> tuple[Scenario | None, str | None]:
             continue
         try:
             meta = json.loads(rec.read_text())
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):
             continue
         if not isinstance(meta, dict):
             continue

@@ -447,7 +447,20 @@ class ResultDirectory:
             os.rename(staging, target)
             self.staging = None
         elif _exchange(staging, target):
-            pass  # staging now holds the old set; __exit__ removes it
+            # staging now holds the old set, which __exit__ removes: if a file that is not a
+            # result appeared in the directory during the run, swap back and refuse
+            known = set(RESULT_FILES) | set(FIGURE_FILES)
+            other = sorted(p.name for p in staging.iterdir()
+                           if p.name not in known and not p.name.startswith(".evaluate"))
+            if other:
+                if not _exchange(staging, target):  # pragma: no cover - it just worked
+                    raise OSError("could not restore the directory's files")
+                self.staging = None  # keep the new results where they are
+                raise UserError(
+                    f"{self.option}: files that are not evaluation results appeared in the "
+                    f"directory during the run ({', '.join(other[:3])}); nothing was replaced; "
+                    f"the new results are kept in {staging} until the next evaluate into it"
+                )
         else:  # pragma: no cover - no renameat2: two renames (_recover heals a kill between)
             old = staging.with_name(staging.name.replace("-new-", "-old-", 1))
             os.rename(target, old)

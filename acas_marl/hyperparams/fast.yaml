@@ -7,7 +7,7 @@
 # gradient step costs one large matrix product instead of sixteen small ones, and a learning
 # rate of 1e-3 for the 16 times fewer, larger steps. 2^20 steps (half the replication budget);
 # the periodic evaluation (1,000 episodes every 2^15 steps) runs on the batched engine.
-# Measured: docs/performance.md ("Fast training").
+# Measured: docs/fast_training.md.
 acas_marl/Acas2D-v0:
   n_timesteps: 1048576
   n_envs: 512

@@ -131,7 +131,9 @@ def make_monitor(
             if t >= self.next_ckpt:
                 self.next_ckpt += checkpoint_freq
                 self.checkpoint()
-            if t >= total_steps:  # SB3 would finish the rollout; --steps means steps
+            if t >= total_steps and self.locals.get("n_steps", 0) + 1 < self.model.n_steps:
+                # mid-rollout: SB3 would finish it past --steps. On a rollout's last step it
+                # is left to finish, so that the rollout is learned from and learn() ends.
                 self.reached_total = True
                 return False
             return not self.stop_requested

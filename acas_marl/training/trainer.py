@@ -256,7 +256,7 @@ def _resume_config(record: RunDirectory, args: argparse.Namespace) -> dict[str, 
     gamma = hp.get("gamma", 0.99)
     if isinstance(gamma, bool) or not isinstance(gamma, (int, float)):
         raise UserError(f"{where}: hyperparams.gamma must be a number, got {gamma!r}")
-    if config.get("vec") not in ("dummy", "batched"):
+    if config.get("vec") not in VEC_MODES:
         raise UserError(f"{where}: vec must be 'dummy' or 'batched', got {config.get('vec')!r}")
     if config.get("timeout", "bootstrap") not in TIMEOUT_MODES:
         raise UserError(f"{where}: timeout must be one of {list(TIMEOUT_MODES)}, got "

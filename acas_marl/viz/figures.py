@@ -371,7 +371,7 @@ def _read_summary(directory: Path) -> dict[str, Any] | None:
         return None
     try:
         data = json.loads(summary.read_text())
-    except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
+    except (OSError, ValueError, RecursionError) as exc:  # UnicodeDecodeError: a ValueError
         raise UserError(f"{summary}: not a readable evaluation summary "
                         f"({_one_line(exc)})") from None
     if not isinstance(data, dict):
