@@ -35,11 +35,11 @@ def test_swap_keeps_a_file_that_appeared_during_the_run(tmp_path: Path) -> None:
     res = tmp_path / "res"
     res.mkdir()
     (res / "summary.json").write_text("{}")
-    with pytest.raises(UserError, match="appeared in the directory during the run"):
-        with ResultDirectory(res, overwrite=True) as rd:
-            (res / "my_notes.txt").write_text("precious")
-            (rd.staging / "summary.json").write_text('{"new": 1}')
-            rd.commit()
+    with (pytest.raises(UserError, match="appeared in the directory during the run"),
+          ResultDirectory(res, overwrite=True) as rd):
+        (res / "my_notes.txt").write_text("precious")
+        (rd.staging / "summary.json").write_text('{"new": 1}')
+        rd.commit()
     assert (res / "my_notes.txt").read_text() == "precious"
     assert (res / "summary.json").read_text() == "{}"
 

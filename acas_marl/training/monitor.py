@@ -131,7 +131,8 @@ def make_monitor(
             if t >= self.next_ckpt:
                 self.next_ckpt += checkpoint_freq
                 self.checkpoint()
-            if t >= total_steps and self.locals.get("n_steps", 0) + 1 < self.model.n_steps:
+            rollout = int(getattr(self.model, "n_steps", 1))
+            if t >= total_steps and self.locals.get("n_steps", 0) + 1 < rollout:
                 # mid-rollout: SB3 would finish it past --steps. On a rollout's last step it
                 # is left to finish, so that the rollout is learned from and learn() ends.
                 self.reached_total = True
