@@ -13,6 +13,7 @@ from scipy import stats
 
 from acas_marl.cli import main
 from acas_marl.evaluation.engine import baseline_controllers, encounters, run_reference
+from acas_marl.evaluation.importance import stratified_estimate
 from acas_marl.evaluation.rare_events import (
     EncounterSpace,
     Estimate,
@@ -85,6 +86,17 @@ def test_importance_sampling_covers_a_known_rare_probability() -> None:
     assert covered >= 4  # a 95 % interval; 5 runs
 
 
+def test_stratified_estimate_covers_the_known_probability() -> None:
+    sp = EncounterSpace(paper())
+    sim, p_true = _toy(sp)
+    run = stratified_estimate(sp, sim, 19.2, 20000, np.random.default_rng(0))
+    assert [st.k for st in run.strata] == [(0,), (1,)]
+    assert [st.prob for st in run.strata] == [0.5, 0.5]
+    est = run.estimate
+    assert est.ci95[0] <= p_true <= est.ci95[1] and est.cv is not None and est.cv < 0.1
+    assert run.runs[1].estimate.p == 0.0  # no failure in the South-East stratum
+
+
 def test_estimate_of_the_straight_flight_baseline() -> None:
     """P(NMAC) of straight flight on paper: 0.2299 (10^6 brute force, docs/rare_events.md)."""
     sc = paper()
@@ -141,7 +153,10 @@ def test_estimate_cli_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     with open(out / "episodes.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == summary["episodes_total"] == 2000
-    final = [r for r in rows if r["stage"] == "-1"]
-    p = sum(float(r["weight"]) * int(r["nmac"]) for r in final) / len(final)
-    assert p == pytest.approx(summary["estimate"]["p_nmac"], rel=1e-12)
+    p = 0.0
+    for j, st in enumerate(summary["strata"]):  # sum_k p_k mean(weight nmac | stratum k)
+        final = [r for r in rows if r["stage"] == "-1" and r["stratum"] == str(j)]
+        p += st["p_nominal"] * sum(float(r["weight"]) * int(r["nmac"]) for r in final) / len(
+            final)
+    assert p == pytest.approx(summary["estimate"]["p_nmac"], rel=1e-9)
     assert main(["estimate", "--policy", "baseline", "--budget", "50"]) == 2

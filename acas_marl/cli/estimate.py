@@ -28,8 +28,10 @@ from acas_marl.evaluation.engine import (
     scripted_controllers,
 )
 from acas_marl.evaluation.files import ResultDirectory, write_summary
+from acas_marl.evaluation.importance import StratifiedRun, stratified_estimate
 from acas_marl.evaluation.rare_events import (
     EncounterSpace,
+    Estimate,
     ImportanceRun,
     Sample,
     estimate,
@@ -103,6 +105,9 @@ def space_of(sc: Scenario) -> EncounterSpace:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_policy_arguments(parser)
+    parser.add_argument("--method", choices=("stratified", "single"), default="stratified",
+                        help="stratified: one CE search per combination of start choices "
+                             "(default); single: one proposal over the whole space")
     parser.add_argument("--budget", type=int, default=100_000,
                         help="episodes in all, CE stages included (default 100000)")
     parser.add_argument("--stage-fraction", type=float, default=0.3,
@@ -154,17 +159,29 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         print(f"policy settings applied to the scenario: {flown.applied}", file=sys.stderr)
     sim = simulator(sc, flown.controllers, batch=args.batch)
     t0 = time.perf_counter()
-    result = estimate(space, sim, r_nmac(sc), args.budget, np.random.default_rng(args.seed),
-                      stage_fraction=args.stage_fraction, n_stage=args.stage_size,
-                      rho=args.rho, defensive=args.defensive)
+    rng = np.random.default_rng(args.seed)
+    kw = {"stage_fraction": args.stage_fraction, "n_stage": args.stage_size, "rho": args.rho,
+          "defensive": args.defensive}
+    result: ImportanceRun | StratifiedRun
+    try:
+        if args.method == "stratified":
+            result = stratified_estimate(space, sim, r_nmac(sc), args.budget, rng, **kw)
+        else:
+            result = estimate(space, sim, r_nmac(sc), args.budget, rng, **kw)
+    except ValueError as exc:
+        raise UserError(f"--budget {args.budget}: {exc}") from None
     wall = time.perf_counter() - t0
     summary = summarize_run(result, flown, args, wall)
     print(format_estimate(summary))
     if out is not None:
         assert out.staging is not None
+        if isinstance(result, StratifiedRun):
+            sample, stratum = result.samples()
+        else:
+            sample = Sample.concat([result.ce.samples, result.final])
+            stratum = np.zeros(sample.stage.shape[0], dtype=np.int64)
         try:
-            write_samples(out.staging / "episodes.csv", space,
-                          Sample.concat([result.ce.samples, result.final]))
+            write_samples(out.staging / "episodes.csv", space, sample, stratum)
             write_summary(out.staging / "summary.json", summary)
         except OSError as exc:
             raise UserError(f"--out {args.out}: cannot write the results ({exc})") from None
@@ -173,37 +190,43 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     return 0
 
 
-def summarize_run(result: ImportanceRun, flown: Flown, args: argparse.Namespace,
-                  wall: float) -> dict[str, Any]:
-    """summary.json of ``estimate``: the estimate, the CE stages and the final proposal."""
+def summarize_run(result: ImportanceRun | StratifiedRun, flown: Flown,
+                  args: argparse.Namespace, wall: float) -> dict[str, Any]:
+    """summary.json of ``estimate``: the estimate, the CE stages and the final proposal(s)."""
     est = result.estimate
-    total = int(result.ce.samples.stage.shape[0] + result.final.stage.shape[0])
+    if isinstance(result, StratifiedRun):
+        total, n_ce, reached = result.episodes, result.episodes_ce, result.reached
+        detail: dict[str, Any] = {"strata": result.describe(space_of(flown.scenario))}
+        stages = [h for r in result.runs for h in r.ce.history]
+    else:
+        n_ce = int(result.ce.samples.stage.shape[0])
+        total, reached = n_ce + int(result.final.stage.shape[0]), result.ce.reached
+        detail = {"ce_stages": result.ce.history, "proposal": result.ce.proposal.describe()}
+        stages = result.ce.history
     crude = est.crude_equivalent()
     return {
-        "method": "cross-entropy importance sampling",
+        "method": f"cross-entropy importance sampling ({args.method})",
         "scenario": flown.scenario.name, "scenario_arg": flown.scenario_arg,
         "applied_settings": flown.applied, "policy_name": flown.policy_name,
         "seed": args.seed, "budget": args.budget, "episodes_total": total,
-        "episodes_ce": int(result.ce.samples.stage.shape[0]),
-        "r_nmac": result.threshold,
+        "episodes_ce": n_ce, "r_nmac": result.threshold,
         "estimate": est.to_dict(),
         "crude_mc_equivalent_episodes": crude,
         "efficiency_vs_crude": None if crude is None else crude / total,
-        "ce_reached_nmac": result.ce.reached,
-        "ce_stages": result.ce.history,
-        "proposal": result.ce.proposal.describe(),
-        "coordinates": result.ce.proposal.space.labels(),
-        "warnings": warnings(result),
+        "ce_reached_nmac": reached, "levels_m": [h["level_m"] for h in stages],
+        **detail,
+        "coordinates": space_of(flown.scenario).labels(),
+        "warnings": warnings(est, reached) + (stratum_notes(result)
+                                              if isinstance(result, StratifiedRun) else []),
         "wall_s": wall,
     }
 
 
-def warnings(result: ImportanceRun) -> list[str]:
+def warnings(est: Estimate, reached: bool) -> list[str]:
     """When not to trust the estimate (docs/rare_events.md#when-to-trust-it)."""
-    est = result.estimate
     out = []
-    if not result.ce.reached and est.failures < 100:
-        out.append("the CE stages did not reach the NMAC level: the proposal may miss failure "
+    if not reached and est.failures < 100:
+        out.append("a CE search did not reach the NMAC level: the proposal may miss failure "
                    "regions; raise --budget or --stage-fraction")
     if est.failures == 0:
         out.append("no NMAC in the final sample: the estimate 0 has no interval")
@@ -216,6 +239,15 @@ def warnings(result: ImportanceRun) -> list[str]:
     return out
 
 
+def stratum_notes(result: StratifiedRun) -> list[str]:
+    """A stratum whose CE search stopped short of NMAC: it is estimated, but maybe as 0."""
+    return [f"stratum {st.k} (p {st.prob:.3g}): CE stopped at "
+            f"{min(h['level_m'] for h in r.ce.history):.2f} m, above the NMAC distance; its "
+            f"final sample has {r.estimate.failures} NMAC(s), P(NMAC | stratum) = "
+            f"{r.estimate.p:.3g}"
+            for st, r in zip(result.strata, result.runs, strict=True) if not r.ce.reached]
+
+
 def _num(x: float | None, fmt: str = ".3g") -> str:
     return "-" if x is None or not math.isfinite(x) else format(x, fmt)
 
@@ -226,8 +258,8 @@ def format_estimate(s: dict[str, Any]) -> str:
     lines = [
         f"P(NMAC) of policy {s['policy_name']} on scenario {s['scenario']!r} "
         f"(cross-entropy importance sampling, seed {s['seed']})",
-        f"  CE stages: {len(s['ce_stages'])}, {s['episodes_ce']} episodes, levels (m): "
-        + ", ".join(f"{h['level_m']:.2f}" for h in s["ce_stages"])
+        f"  CE stages: {len(s['levels_m'])}, {s['episodes_ce']} episodes, "
+        "levels (m): " + ", ".join(f"{v:.2f}" for v in s["levels_m"])
         + ("" if s["ce_reached_nmac"] else "  (NMAC level NOT reached)"),
         f"  final sample: {e['episodes']} episodes, {e['failures']} with an NMAC",
         f"  P(NMAC) = {_num(e['p_nmac'])}  (se {_num(e['se'])}, cv {_num(e['cv'])}, "
@@ -244,20 +276,21 @@ def format_estimate(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_samples(path: Path, space: EncounterSpace, sample: Sample) -> None:
+def write_samples(path: Path, space: EncounterSpace, sample: Sample,
+                  stratum: np.ndarray) -> None:
     """episodes.csv: one row per episode; ``stage`` -1 is the final sample the estimate uses,
-    ``weight`` = p / q of the proposal it was drawn from; coordinates and initial states."""
+    ``weight`` = p / q of the proposal it was drawn from, within its ``stratum`` (the
+    stratified estimate is sum_k p_k mean(weight nmac) over the final rows of stratum k;
+    summary.json gives p_k); coordinates of the stratum's space and initial states."""
     sc = space.scenario
-    head = ["stage", "episode", "weight", "log_p", "log_q", "nmac", "min_d_sep"]
-    head += [f"u.{c.label}" for c in space.coords] + [f"k.{c.label}" for c in space.choices]
+    head = ["stratum", "stage", "episode", "weight", "log_p", "log_q", "nmac", "min_d_sep"]
     head += [f"{ac.name}.{f}0" for ac in sc.aircraft for f in ("x", "y", "psi")]
     w = sample.weight
     with open(path, "w", newline="") as f:
         wr = csv.writer(f)
         wr.writerow(head)
         for e in range(sample.stage.shape[0]):
-            wr.writerow([int(sample.stage[e]), e, repr(float(w[e])), repr(float(sample.log_p[e])),
-                         repr(float(sample.log_q[e])), int(sample.nmac[e]),
-                         repr(float(sample.score[e]))]
-                        + [repr(float(x)) for x in sample.u[e]] + [int(x) for x in sample.k[e]]
+            wr.writerow([int(stratum[e]), int(sample.stage[e]), e, repr(float(w[e])),
+                         repr(float(sample.log_p[e])), repr(float(sample.log_q[e])),
+                         int(sample.nmac[e]), repr(float(sample.score[e]))]
                         + [repr(float(x)) for x in sample.init[e].ravel()])

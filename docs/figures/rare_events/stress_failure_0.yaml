@@ -1,0 +1,51 @@
+# acas_marl scenario 'paper-failure-0' (format: docs/scenarios.md)
+version: 1
+name: paper-failure-0
+description: NMAC encounter 0 of policy pretrained found by acas-marl stress (seed 0); min separation
+  18.641 m
+airspace:
+  width: 320.0
+  height: 200.0
+dt: 0.1
+t_episode: 10.0
+aircraft:
+- name: ownship
+  control: learn
+  speed: 40.0
+  a_lat_max: 39.2266
+  r_collision: 9.6
+  start:
+    x: 9.6
+    y: 100.0
+    psi: 357.15252725263616
+    psi_relative_to_goal: false
+  goal:
+    x: 291.2
+    y: 100.0
+    radius: 28.8
+- name: traffic_0
+  control: straight
+  speed: 40.0
+  a_lat_max: 39.2266
+  r_collision: 9.6
+  start:
+    x: 310.4
+    y: 190.4
+    psi: 215.91363356993318
+    psi_relative_to_goal: false
+  goal: null
+reward:
+  r_goal: 1000.0
+  r_collision: -1000.0
+  d_safe_factor: 4.0
+  k_phi_goal: 4.0
+  k_d_cpa: 4.0
+  k_d_dev: 0.5
+  k_d_goal: 4.0
+  d_devmax: null
+  time_discount: true
+observation:
+  normalise: true
+  heading_encoding: sincos
+  n_intruders: 1
+reward_mode: independent
