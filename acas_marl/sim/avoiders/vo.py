@@ -35,7 +35,7 @@ from acas_marl.sim.scenario import AircraftSpec, Scenario
 
 _EPS = 1e-6  # rad: how far beyond a blocked set's boundary a candidate lies
 _GRID = 72  # headings tried where no boundary candidate is free
-_TIE = 1e-3  # weight of the turn from the current heading in the choice among free headings
+_TIE = 1e-6  # weight of the turn from the current heading: it only breaks ties
 _INSIDE = 1.0 - 1e-3  # inside the protected zone, the radius is this times the separation
 
 
