@@ -316,3 +316,17 @@ def test_cli_evaluate_render_and_table(tmp_path: Path, capsys: pytest.CaptureFix
     # the oracle needs every other aircraft scripted
     assert cli_main(["evaluate", "--policy", "mvp", "--scenario", "cooperative_pair",
                      "--episodes", "5", "--oracle", "--no-progress"]) == 2
+
+
+def test_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    """benchmarks/bench_avoiders.py --quick runs (timing never decides a test)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_avoiders.py"
+    spec = importlib.util.spec_from_file_location("bench_avoiders", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main(["--quick", "--scenarios", "head_on"]) == 0
+    out = capsys.readouterr().out
+    assert "| head_on | mdp |" in out

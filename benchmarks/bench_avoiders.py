@@ -1,0 +1,115 @@
+"""Encounters per second of the scripted avoiders in the batched engine, against straight flight.
+
+    python benchmarks/bench_avoiders.py                       # paper, random_encounters; 5 repeats
+    python benchmarks/bench_avoiders.py --scenarios head_on --episodes 10000 --repeats 3
+    python benchmarks/bench_avoiders.py --quick               # tiny budgets: checks that it runs
+
+Each repeat flies the same encounters (``eval_seeds(0, episodes)``, drawn once) with
+``acas_marl.evaluation.run_batched`` (``--batch`` at once) for the baseline (every learning
+aircraft flies straight) and then for each avoider, back to back, so that the ratio of a repeat
+compares runs made under the same load; the table gives the median encounters/s, the median
+ratio of the repeats and its spread. Compilation is done before the first repeat (numba's
+cache). Target (issue 12): every avoider at least 25 % of the baseline's encounters/s. An
+avoider's encounters last longer than the baseline's where the baseline collides (an NMAC ends
+an episode), so the ratio also counts that work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from acas_marl.evaluation.engine import (
+    baseline_controllers,
+    encounters,
+    run_batched,
+    scripted_controllers,
+)
+from acas_marl.seeding import eval_seeds
+from acas_marl.sim.scenario_io import resolve_scenario
+
+AVOIDERS = ("mvp", "vo", "mdp")
+TARGET = 0.25
+
+
+@dataclass
+class Row:
+    scenario: str
+    policy: str
+    enc_s: float  # median encounters/s
+    ratio: float  # median of the repeats' ratios to straight flight
+    lo: float
+    hi: float
+    steps: float  # mean steps per encounter
+
+
+def measure(scenario: str, episodes: int, batch: int, repeats: int,
+            names: Sequence[str] = AVOIDERS) -> list[Row]:
+    """Rows of the table for one scenario: baseline first, then each avoider."""
+    sc = resolve_scenario(scenario)
+    seeds = eval_seeds(0, episodes)
+    init = encounters(sc, seeds)
+    ctrls = {"straight": baseline_controllers(sc)}
+    ctrls.update({n: scripted_controllers(sc, n) for n in names})
+    for c in ctrls.values():  # compile (or load from numba's cache), build MDP tables
+        run_batched(sc, seeds[:64], c, batch=batch, initial_states=init[:64])
+    rates: dict[str, list[float]] = {k: [] for k in ctrls}
+    steps: dict[str, float] = {}
+    for _ in range(repeats):
+        for k, c in ctrls.items():
+            t0 = time.perf_counter()
+            r = run_batched(sc, seeds, c, batch=batch, initial_states=init)
+            rates[k].append(episodes / (time.perf_counter() - t0))
+            steps[k] = float(r.steps.mean())
+    base = rates["straight"]
+    rows = []
+    for k, v in rates.items():
+        ratios = [a / b for a, b in zip(v, base, strict=True)]
+        rows.append(Row(scenario, k, statistics.median(v), statistics.median(ratios),
+                        min(ratios), max(ratios), steps[k]))
+    return rows
+
+
+def table(rows: Sequence[Row]) -> str:
+    out = ["| scenario | policy | encounters/s (median) | mean steps per encounter | "
+           "ratio to straight flight (median, spread) | >= 25 % |",
+           "|---|---|---:|---:|---:|---|"]
+    for r in rows:
+        ok = "" if r.policy == "straight" else ("met" if r.ratio >= TARGET else "NOT met")
+        out.append(f"| {r.scenario} | {r.policy} | {r.enc_s:,.0f} | {r.steps:.0f} | "
+                   f"{r.ratio:.2f} ({r.lo:.2f}-{r.hi:.2f}) | {ok} |")
+    return "\n".join(out)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", nargs="+", default=["paper", "random_encounters"])
+    ap.add_argument("--episodes", type=int, default=10_000)
+    ap.add_argument("--batch", type=int, default=4096)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="64 episodes, 1 repeat")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.episodes, args.repeats = 64, 1
+    load0 = os.getloadavg()[0]
+    rows: list[Row] = []
+    for s in args.scenarios:
+        rows += measure(s, args.episodes, args.batch, args.repeats)
+    print(f"bench_avoiders: {args.episodes} encounters x {args.repeats} repeats, batch "
+          f"{args.batch}; {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+          f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}; numpy {np.__version__}\n")
+    print(table(rows))
+    bad = [r for r in rows if r.policy != "straight" and r.ratio < TARGET]
+    return 1 if bad and not args.quick else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
