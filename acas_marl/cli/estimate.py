@@ -110,8 +110,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default); single: one proposal over the whole space")
     parser.add_argument("--budget", type=int, default=100_000,
                         help="episodes in all, CE stages included (default 100000)")
-    parser.add_argument("--stage-fraction", type=float, default=0.3,
-                        help="at most this share of the budget adapts the proposal (default 0.3)")
+    parser.add_argument("--stage-fraction", type=float, default=0.5,
+                        help="at most this share of the budget adapts the proposal (default 0.5)")
+    parser.add_argument("--spread", type=float, default=2.0,
+                        help="widen the final proposal's standard deviations by this factor "
+                             "(default 2)")
     parser.add_argument("--stage-size", type=int, default=None,
                         help="episodes per CE stage (default: from the budget, 200 to 5000)")
     parser.add_argument("--rho", type=float, default=0.1,
@@ -139,6 +142,8 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--rho must lie in (0, 1), got {args.rho}")
     if not 0.0 < args.defensive < 1.0:
         raise UserError(f"--defensive must lie in (0, 1), got {args.defensive}")
+    if not args.spread >= 1.0:
+        raise UserError(f"--spread must be >= 1, got {args.spread}")
     if args.stage_size is not None and args.stage_size < 10:
         raise UserError(f"--stage-size must be >= 10, got {args.stage_size}")
     if args.batch < 1:
@@ -161,7 +166,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     t0 = time.perf_counter()
     rng = np.random.default_rng(args.seed)
     kw = {"stage_fraction": args.stage_fraction, "n_stage": args.stage_size, "rho": args.rho,
-          "defensive": args.defensive}
+          "defensive": args.defensive, "spread": args.spread}
     result: ImportanceRun | StratifiedRun
     try:
         if args.method == "stratified":

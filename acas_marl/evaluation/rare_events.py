@@ -474,12 +474,15 @@ class ImportanceRun:
 
 
 def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: int,
-             rng: np.random.Generator, stage_fraction: float = 0.3, n_stage: int | None = None,
-             rho: float = 0.1, defensive: float = 0.1, max_stages: int = 20) -> ImportanceRun:
+             rng: np.random.Generator, stage_fraction: float = 0.5, n_stage: int | None = None,
+             rho: float = 0.1, defensive: float = 0.1, max_stages: int = 20,
+             spread: float = 2.0) -> ImportanceRun:
     """CE adaptation with at most ``stage_fraction`` of ``budget`` episodes (stages of
     ``n_stage``, by default that share / 15, 200 to 2000), then importance sampling with the
     rest from the final proposal (a fresh sample: the estimate does not reuse the episodes
-    that chose the proposal, so it is unbiased whatever they were)."""
+    that chose the proposal, so it is unbiased whatever they were). ``spread`` widens the
+    final proposal's standard deviations, so it also covers the tails of a failure region that
+    the elite's moments describe too narrowly (a curved band)."""
     if budget < 100:
         raise ValueError(f"budget must be >= 100 episodes, got {budget}")
     if n_stage is None:
@@ -488,5 +491,7 @@ def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: in
     ce = cross_entropy(space, sim, threshold, rng, n_stage=n_stage, rho=rho,
                        max_stages=stages, defensive=defensive)
     n_final = budget - ce.samples.stage.shape[0]
+    if spread != 1.0:
+        ce.proposal.sigma = ce.proposal.sigma * spread
     final = draw(space, ce.proposal, sim, rng, n_final, -1)
     return ImportanceRun(ce, final, Estimate.of(final), threshold)
