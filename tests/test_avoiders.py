@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -318,7 +319,8 @@ def test_cli_evaluate_render_and_table(tmp_path: Path, capsys: pytest.CaptureFix
                      "--episodes", "5", "--oracle", "--no-progress"]) == 2
 
 
-def test_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
+def test_benchmark_runs(capsys: pytest.CaptureFixture[str],
+                        monkeypatch: pytest.MonkeyPatch) -> None:
     """benchmarks/bench_avoiders.py --quick runs (timing never decides a test)."""
     import importlib.util
 
@@ -326,6 +328,7 @@ def test_benchmark_runs(capsys: pytest.CaptureFixture[str]) -> None:
     spec = importlib.util.spec_from_file_location("bench_avoiders", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "bench_avoiders", module)  # for its dataclass
     spec.loader.exec_module(module)
     assert module.main(["--quick", "--scenarios", "head_on"]) == 0
     out = capsys.readouterr().out
