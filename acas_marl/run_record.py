@@ -251,7 +251,8 @@ def training_scenario(policy_path: Path) -> tuple[Scenario | None, str | None]:
 
 
 def resolve_policy(arg: str) -> PolicyRecord:
-    """``--policy ARG`` of every command: ``baseline``, ``pretrained`` (or ``pretrained:NAME``),
+    """``--policy ARG`` of every command: ``baseline``, ``pretrained`` (or ``pretrained:NAME``,
+    or a shipped NAME other than ``paper`` alone, e.g. ``paper-safe``),
     a scripted policy's short name (:data:`acas_marl.sim.policies.POLICIES`, ``AVOIDERS``), a
     run directory (its best model), or a ``.zip`` (the suffix may be left out).
 
@@ -262,6 +263,8 @@ def resolve_policy(arg: str) -> PolicyRecord:
         return PolicyRecord("baseline", "baseline")
     if arg in POLICIES or arg in AVOIDERS:
         return PolicyRecord("scripted", arg)
+    if arg != "paper" and arg in pretrained.available() and not Path(arg).exists():
+        arg = f"pretrained:{arg}"  # a shipped policy by its own name: --policy paper-safe
     if arg == "pretrained" or arg.startswith("pretrained:"):
 
         name = arg.partition(":")[2] or "paper"

@@ -194,9 +194,10 @@ def test_shipped_paper_safe_loads_safely() -> None:
     from acas_marl.run_record import resolve_policy
 
     assert "paper-safe" in pretrained.available()
-    rec = resolve_policy("pretrained:paper-safe")
-    assert rec.path == pretrained.path("paper-safe") and rec.scenario is not None
-    assert rec.scenario.observation.heading_encoding == "sincos"
+    for arg in ("pretrained:paper-safe", "paper-safe"):
+        rec = resolve_policy(arg)
+        assert rec.path == pretrained.path("paper-safe") and rec.scenario is not None
+        assert rec.scenario.observation.heading_encoding == "sincos"
     load_safe(pretrained.path("paper-safe"))
     meta = pretrained.metadata("paper-safe")
     assert meta["algo"] == "pid-lag" and meta["hyperparams"]["cost_limit"] == 0.1

@@ -15,8 +15,9 @@ before each policy update; the multiplier stays at ``lambda_init`` (0) for the f
 ``warmup_steps`` (a curriculum: the policy first learns to reach its goal, otherwise the early
 random policy's large cost drives it to circle until the timeout). The policy loss is PPO's
 clipped surrogate of the advantage ``(A_r - lambda A_c) / (1 + lambda)``, where ``A_r`` and
-``A_c`` are the GAE advantages of reward and cost, each standardised over the whole rollout (SB3's own per-minibatch
-normalisation is then skipped, so the ``1 / (1 + lambda)`` scale of those papers is kept).
+``A_c`` are the GAE advantages of reward and cost, each standardised over the whole rollout
+(SB3's own per-minibatch normalisation is then skipped, so the ``1 / (1 + lambda)`` scale of
+those papers is kept).
 
 The cost critic is a separate network with its own Adam optimizer, kept outside
 ``model.policy``: the saved zip's ``policy.pth`` is exactly an SB3 ``ActorCriticPolicy``
