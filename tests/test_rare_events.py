@@ -160,3 +160,20 @@ def test_estimate_cli_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
             final)
     assert p == pytest.approx(summary["estimate"]["p_nmac"], rel=1e-9)
     assert main(["estimate", "--policy", "baseline", "--budget", "50"]) == 2
+
+
+def test_subset_simulation_on_the_known_probability() -> None:
+    from acas_marl.evaluation.subset import subset_simulation
+
+    sp = EncounterSpace(paper())
+    sim, p_true = _toy(sp)
+    ests = [subset_simulation(sp, sim, 19.2, np.random.default_rng(s), n=500)[0]
+            for s in range(4)]
+    assert all(e > 0 for e in ests)
+    assert 0.2 < float(np.mean(ests)) / p_true < 3.0  # high variance: a coarse check
+
+
+def test_estimate_cli_subset(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["estimate", "--policy", "baseline", "--method", "subset",
+                 "--stage-size", "200"]) == 0
+    assert "subset simulation" in capsys.readouterr().out

@@ -38,6 +38,7 @@ from acas_marl.evaluation.rare_events import (
     r_nmac,
     simulator,
 )
+from acas_marl.evaluation.subset import subset_simulation
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.sim.scenario import Scenario
 
@@ -105,9 +106,12 @@ def space_of(sc: Scenario) -> EncounterSpace:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_policy_arguments(parser)
-    parser.add_argument("--method", choices=("stratified", "single"), default="stratified",
+    parser.add_argument("--method", choices=("stratified", "single", "subset"),
+                        default="stratified",
                         help="stratified: one CE search per combination of start choices "
-                             "(default); single: one proposal over the whole space")
+                             "(default); single: one proposal over the whole space; subset: "
+                             "subset simulation per stratum (--stage-size episodes per level, "
+                             "default 1000; --budget unused)")
     parser.add_argument("--budget", type=int, default=100_000,
                         help="episodes in all, CE stages included (default 100000)")
     parser.add_argument("--stage-fraction", type=float, default=0.5,
@@ -167,6 +171,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     rng = np.random.default_rng(args.seed)
     kw = {"stage_fraction": args.stage_fraction, "n_stage": args.stage_size, "rho": args.rho,
           "defensive": args.defensive, "spread": args.spread}
+    if args.method == "subset":
+        return _subset(args, flown, space, sim, out, t0)
     result: ImportanceRun | StratifiedRun
     try:
         if args.method == "stratified":
@@ -192,6 +198,42 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
             raise UserError(f"--out {args.out}: cannot write the results ({exc})") from None
         out.commit()
         print(f"\nwrote {args.out}: episodes.csv, summary.json")
+    return 0
+
+
+def _subset(args: argparse.Namespace, flown: Flown, space: EncounterSpace, sim: Any,
+            out: ResultDirectory | None, t0: float) -> int:
+    """``--method subset``: subset simulation; summary.json only."""
+    n = args.stage_size or 1000
+    try:
+        p, cv, runs = subset_simulation(space, sim, r_nmac(flown.scenario),
+                                        np.random.default_rng(args.seed), n=n)
+    except ValueError as exc:
+        raise UserError(f"--method subset: {exc}") from None
+    half = None if cv is None else 1.959963984540054 * cv * p
+    summary = {
+        "method": "subset simulation", "scenario": flown.scenario.name,
+        "policy_name": flown.policy_name, "seed": args.seed, "episodes_per_level": n,
+        "episodes_total": sum(r.episodes for r in runs), "p_nmac": p, "cv_approx": cv,
+        "p_nmac_ci95_approx": None if half is None else [max(0.0, p - half), p + half],
+        "strata": [{"stratum": list(r.stratum.k), "p_nominal": r.stratum.prob,
+                    "p_given_stratum": r.p, "cv_approx": r.cv, "levels_m": r.levels,
+                    "episodes": r.episodes, "reached_nmac": r.reached} for r in runs],
+        "wall_s": time.perf_counter() - t0,
+    }
+    ci = summary["p_nmac_ci95_approx"]
+    print(f"P(NMAC) of policy {flown.policy_name} on scenario {flown.scenario.name!r} "
+          f"(subset simulation, seed {args.seed})\n"
+          f"  {summary['episodes_total']} episodes, levels per stratum (m): "
+          + "; ".join(", ".join(f"{v:.2f}" for v in r.levels) for r in runs)
+          + f"\n  P(NMAC) = {_num(p)}  (approximate cv {_num(cv)}: chain correlation "
+          "ignored, so the error is understated)"
+          + ("" if ci is None else f"\n  approximate 95 % interval [{_num(ci[0])}, {_num(ci[1])}]"))
+    if out is not None:
+        assert out.staging is not None
+        write_summary(out.staging / "summary.json", summary)
+        out.commit()
+        print(f"\nwrote {args.out}: summary.json")
     return 0
 
 
