@@ -68,8 +68,15 @@ OVERTAKING = AircraftSpec(name="traffic_0", control="straight", speed=20.0,
 ENCOUNTERS = {"head_on": HEAD_ON, "crossing": CROSSING, "overtaking": OVERTAKING}
 
 
-@pytest.mark.parametrize("geometry", list(ENCOUNTERS))
-@pytest.mark.parametrize("name", AVOIDERS)
+@pytest.mark.parametrize(
+    ("name", "geometry"),
+    [
+        # the MDP cases build their tables when none is cached (7-10 s): one in the default run
+        pytest.param(n, g, marks=pytest.mark.slow) if n == "mdp" and g != "crossing" else (n, g)
+        for n in AVOIDERS
+        for g in ENCOUNTERS
+    ],
+)
 def test_resolves_hand_built_encounters(name: str, geometry: str) -> None:
     sc = _encounter(geometry, ENCOUNTERS[geometry])
     straight = run_batched(sc, [0], {0: policy_class("straight")()})
@@ -294,6 +301,7 @@ def test_avoider_needs_the_traffic_fields() -> None:
     assert (core.status == ACTIVE).all()
 
 
+@pytest.mark.slow  # evaluate, render and the table command in-process (~9 s)
 def test_cli_evaluate_render_and_table(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                        monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
