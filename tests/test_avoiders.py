@@ -71,8 +71,8 @@ ENCOUNTERS = {"head_on": HEAD_ON, "crossing": CROSSING, "overtaking": OVERTAKING
 @pytest.mark.parametrize(
     ("name", "geometry"),
     [
-        # the MDP cases build their tables when none is cached (7-10 s): one in the default run
-        pytest.param(n, g, marks=pytest.mark.slow) if n == "mdp" and g != "crossing" else (n, g)
+        # the MDP cases build their tables when none is cached (7-10 s each): -m slow
+        pytest.param(n, g, marks=pytest.mark.slow) if n == "mdp" else (n, g)
         for n in AVOIDERS
         for g in ENCOUNTERS
     ],
