@@ -207,7 +207,7 @@ def test_value_iteration_converges(tmp_path: Path) -> None:
     res = table.residuals
     assert res[-1] == table.residual and res[0] > 0.5 and np.all(res[5:] < res[0])
     C = table.C
-    assert C.shape == (34, 24, 24, 5) and np.isfinite(C).all()
+    assert C.shape == (42, 24, 24, 5) and np.isfinite(C).all()
     assert C.min() >= 0.0 and C.max() <= params.c_nmac + 1e-6
     assert (C[0] == params.c_nmac).all()  # inside the NMAC radius
     # far away and diverging: every advisory costs (almost) nothing more

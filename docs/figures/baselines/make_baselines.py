@@ -40,13 +40,19 @@ def command(policy: str, scenario: str, episodes: int, out: Path) -> list[str]:
             str(out), "--overwrite"]
 
 
-def run_all(episodes: int, out: Path) -> dict[tuple[str, str], dict[str, Any] | str]:
+def run_all(episodes: int, out: Path,
+            only: tuple[str, ...] = POLICIES) -> dict[tuple[str, str], dict[str, Any] | str]:
+    """Run the commands (those of the policies ``only``; the others' results are read from
+    ``out`` where an earlier run left them)."""
     from acas_marl.cli import main
 
     results: dict[tuple[str, str], dict[str, Any] | str] = {}
     for sc in SCENARIOS:
         for pol in POLICIES:
             d = out / sc / pol
+            if pol not in only and (d / "summary.json").is_file():
+                results[(sc, pol)] = json.loads((d / "summary.json").read_text())
+                continue
             cmd = command(pol, sc, episodes, d)
             print("acas-marl " + shlex.join(cmd), file=sys.stderr, flush=True)
             err = io.StringIO()
@@ -231,8 +237,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="results/baselines")
     ap.add_argument("--no-docs", action="store_true", help="print the table, leave the doc")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--only", nargs="+", default=list(POLICIES), choices=POLICIES,
+                    help="run only these policies; read the others' results from --out")
     args = ap.parse_args(argv)
-    results = run_all(args.episodes, Path(args.out))
+    results = run_all(args.episodes, Path(args.out), tuple(args.only))
     text = table(results, args.episodes)
     print(text)
     if not args.no_docs:
