@@ -64,6 +64,26 @@ def _worst_miss(
     return worst
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _add(cx: np.ndarray, cy: np.ndarray, n: int, ux: float, uy: float, v: float, rx: float,
+         ry: float, vjx: float, vjy: float, t_la: float, edge: bool) -> int:
+    """Store heading u at ``n`` if it is a real boundary: on a cone edge, the tangent point is
+    ahead and within the look-ahead; on the disc at T, the closest approach is at T or later."""
+    wx = v * ux - vjx
+    wy = v * uy - vjy
+    w2 = wx * wx + wy * wy
+    wr = wx * rx + wy * ry
+    if w2 <= 0.0:
+        return n
+    t = wr / w2
+    slack = 1e-9 * (1.0 + t_la)
+    if (edge and wr > 0.0 and t <= t_la + slack) or (not edge and t >= t_la - slack):
+        cx[n] = ux
+        cy[n] = uy
+        return n + 1
+    return n
+
+
 @njit(cache=True, error_model="numpy")
 def _boundaries(
     rx: float, ry: float, vjx: float, vjy: float, v: float, r: float, t_la: float,
@@ -81,11 +101,11 @@ def _boundaries(
             k = (ex * vjy - ey * vjx) / v  # (e x v_j) / V = sin(theta - phi_e)
             if -1.0 <= k <= 1.0:
                 ck = math.sqrt(1.0 - k * k)
-                cx[n] = ex * ck - ey * k  # theta = phi_e + asin(k)
-                cy[n] = ey * ck + ex * k
-                cx[n + 1] = -ex * ck - ey * k  # theta = phi_e + pi - asin(k)
-                cy[n + 1] = -ey * ck + ex * k
-                n += 2
+                # theta = phi_e + asin(k) and phi_e + pi - asin(k)
+                n = _add(cx, cy, n, ex * ck - ey * k, ey * ck + ex * k, v, rx, ry, vjx, vjy,
+                         t_la, True)
+                n = _add(cx, cy, n, -ex * ck - ey * k, -ey * ck + ex * k, v, rx, ry, vjx,
+                         vjy, t_la, True)
     qx = vjx + rx / t_la  # the disc at the look-ahead: |V u - q| = r / t_la
     qy = vjy + ry / t_la
     qn = math.sqrt(qx * qx + qy * qy)
@@ -95,11 +115,10 @@ def _boundaries(
             sk = math.sqrt(1.0 - k * k)
             ux = qx / qn
             uy = qy / qn
-            cx[n] = ux * k - uy * sk
-            cy[n] = uy * k + ux * sk
-            cx[n + 1] = ux * k + uy * sk
-            cy[n + 1] = uy * k - ux * sk
-            n += 2
+            n = _add(cx, cy, n, ux * k - uy * sk, uy * k + ux * sk, v, rx, ry, vjx, vjy, t_la,
+                     False)
+            n = _add(cx, cy, n, ux * k + uy * sk, uy * k - ux * sk, v, rx, ry, vjx, vjy, t_la,
+                     False)
     return n
 
 

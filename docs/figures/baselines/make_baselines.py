@@ -59,7 +59,8 @@ def run_all(episodes: int, out: Path,
             with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
                 rc = main(cmd)
             if rc != 0:
-                results[(sc, pol)] = err.getvalue().strip().splitlines()[-1]
+                results[(sc, pol)] = err.getvalue().strip().splitlines()[-1].replace(
+                    f"{ROOT}/", "")
                 print(f"  refused: {results[(sc, pol)]}", file=sys.stderr)
                 continue
             results[(sc, pol)] = json.loads((d / "summary.json").read_text())
@@ -77,13 +78,16 @@ def _row(name: str, s: dict[str, Any], oracle: dict[str, Any], dt: float, cmd: s
     c_hi = oracle["ci"][1]
     gp = s["goal_path_length"]
     gt = s["goal_time"]
-    extra = gp["mean"] - STRAIGHT_M if gp["n"] else float("nan")
-    extra_t = gt["mean"] - STRAIGHT_M / SPEED if gt["n"] else float("nan")
+    if gp["n"]:
+        extra = gp["mean"] - STRAIGHT_M
+        detour = (f"{extra:.1f} m ({100 * extra / STRAIGHT_M:.1f} %), "
+                  f"{gt['mean'] - STRAIGHT_M / SPEED:.2f} s")
+    else:
+        detour = "- (no GOAL episode)"
     return (f"| {name} | {dt:g} | {_pct(o['goal'] / n)} | {_pct(s['p_nmac'])} "
             f"[{_pct(lo)}, {_pct(hi)}] | {_pct(oracle['p_nmac_avoidable'])} "
             f"({oracle['nmac_avoidable']}/{oracle['avoidable']}; <= {_pct(c_hi)}) | "
-            f"{_pct(s['los_rate'])} | {extra:.1f} m ({100 * extra / STRAIGHT_M:.1f} %), "
-            f"{extra_t:.2f} s | `{cmd}` |")
+            f"{_pct(s['los_rate'])} | {detour} | `{cmd}` |")
 
 
 def table(results: dict[tuple[str, str], dict[str, Any] | str], episodes: int) -> str:
