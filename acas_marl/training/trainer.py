@@ -2,17 +2,8 @@
 
 The paper (docs/model.md#reading-the-paper): Stable-Baselines3 PPO with its default hyperparameters,
 2^20 steps, an evaluation of 10 episodes every 2^15 steps keeping the best policy. This command
-runs exactly that unless told otherwise, and writes a run directory::
-
-    RUN/config.json          scenario, hyperparameters, seed, command line, package versions
-    RUN/scenario.yaml        the exact scenario (scenario.txt: its repr, without a YAML writer)
-    RUN/evaluations.csv      timesteps, mean/std reward, mean length, goal/collision/timeout
-    RUN/best_model.zip       the policy with the best mean evaluation reward so far
-    RUN/checkpoints/         ckpt_<timesteps>.zip every --checkpoint-freq steps and at the end
-    RUN/final_model.zip      the policy after the last step
-    RUN/state.json           progress (timesteps, best reward, evaluations) for --resume
-    RUN/train_summary.json   wall time, steps/s, outcome of the run
-    RUN/tb/                  TensorBoard log
+runs exactly that unless told otherwise, and writes a run directory (its files:
+:mod:`acas_marl.run_record`, which owns them).
 
 Models are written atomically (temporary file, then ``os.replace``), so Ctrl-C or SIGTERM
 never leaves a half-written ``best_model.zip``: the first signal stops training at the next
