@@ -189,3 +189,11 @@ def min_distance_in_step(
     ex = rx0 + s * drx
     ey = ry0 + s * dry
     return math.sqrt(ex * ex + ey * ey)
+
+
+@njit(cache=True)
+def norm(x: float, y: float) -> float:
+    """sqrt(x^2 + y^2) in plain IEEE arithmetic: unlike ``math.hypot`` (CPython's own algorithm,
+    or the C library's) the same on every platform and in compiled code, so the encounters a
+    scenario draws do not depend on either (acas_marl.sim.sampling)."""
+    return math.sqrt(x * x + y * y)

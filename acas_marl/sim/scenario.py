@@ -22,6 +22,7 @@ import numpy as np
 from acas_marl.errors import ScenarioError
 from acas_marl.sim import limits as lim
 from acas_marl.sim.limits import Fail, check_flag, check_number, check_type, is_int, show
+from acas_marl.sim.physics import norm
 
 #: Standard gravity (m/s^2), used to express the paper's 4 g lateral-acceleration limit.
 G0 = lim.G0
@@ -326,7 +327,7 @@ class Scenario:
             psi = (psir + _draw(start.approach_angle, rng)) % 360.0
             vx, vy = ac.speed * math.cos(math.radians(psi)), ac.speed * math.sin(math.radians(psi))
             ux, uy = vrx - vx, vry - vy  # reference's velocity relative to this aircraft
-            v_rel = math.hypot(ux, uy)
+            v_rel = norm(ux, uy)
             if v_rel < 1e-9:
                 continue
             ux, uy = ux / v_rel, uy / v_rel
@@ -336,7 +337,7 @@ class Scenario:
             if not (0.0 <= x <= w and 0.0 <= y <= h):
                 continue
             if any(
-                math.hypot(x - placed[k, 0], y - placed[k, 1])
+                norm(x - float(placed[k, 0]), y - float(placed[k, 1]))
                 < ac.r_collision + self.aircraft[k].r_collision
                 for k in range(i)
             ):
