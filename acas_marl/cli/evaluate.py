@@ -17,7 +17,6 @@ from acas_marl.evaluation.engine import (
     encounters,
     policy_controllers,
     primary_aircraft,
-    run_batched,
     scripted_controllers,
     trajectory_shape,
 )
@@ -36,6 +35,7 @@ from acas_marl.evaluation.oracle import (
 )
 from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
+from acas_marl.evaluation.workers import default_workers, run_parallel
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
 from acas_marl.sim.scenario import Scenario
@@ -65,6 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "policy if there is one, else paper)")
     parser.add_argument("--batch", type=int, default=4096,
                         help="encounters simulated at once (default 4096)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="processes sharing the encounters (default: every core this "
+                             f"process may use, {default_workers()} here); the results do not "
+                             "depend on it")
     parser.add_argument("--trajectories", type=int, default=1000,
                         help="record the per-step tracks of the first K episodes of each run "
                              "for the plots (default 1000; 0: none)")
@@ -109,6 +113,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
     if args.batch < 1:
         raise UserError(f"--batch must be >= 1, got {args.batch}")
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
     if args.trajectories < 0 or args.trajectory_stride < 1:
         raise UserError("--trajectories must be >= 0 and --trajectory-stride >= 1")
     policy = resolve_policy(args.policy)
@@ -155,10 +161,10 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     for name, ctrls in runs.items():
         with tqdm(total=args.episodes, desc=name, unit="ep", disable=args.no_progress,
                   dynamic_ncols=True, smoothing=0.1, file=sys.stderr) as bar:
-            results[name] = run_batched(
-                sc, seeds, ctrls, batch=args.batch, record=args.trajectories,
-                record_stride=args.trajectory_stride, progress=bar.update,
-                initial_states=init,
+            results[name] = run_parallel(
+                sc, seeds, ctrls, workers=args.workers, batch=args.batch,
+                record=args.trajectories, record_stride=args.trajectory_stride,
+                progress=bar.update, initial_states=init,
             )
     if "policy" not in results:  # --policy baseline: the policy is the baseline
         results["policy"] = results["baseline"]
@@ -178,6 +184,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         ) + " --seed SEED --out encounter.gif",
         "policy_path": None if ppath is None else str(ppath),
         "batch": args.batch,
+        "workers": default_workers() if args.workers is None else args.workers,
         "primary_aircraft": sc.aircraft[i0].name,
         "n_aircraft": len(sc.aircraft),
         "r_nmac": min((sc.aircraft[i0].r_collision + ac.r_collision

@@ -39,6 +39,9 @@ class SB3Controller:
         name: how the policy is called in reports (a path, ``"pretrained"``).
     """
 
+    #: The network reads the observations only.
+    uses_info = False
+
     def __init__(self, model: Any, name: str = "policy") -> None:
         import torch
 

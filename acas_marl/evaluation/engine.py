@@ -50,6 +50,7 @@ from acas_marl.sim.core import (
 )
 from acas_marl.sim.outcome import Outcome
 from acas_marl.sim.policies import Policy, StraightFlight, make_policy, scenario_policies
+from acas_marl.sim.sampling import sample_encounters
 from acas_marl.sim.scenario import Scenario
 
 #: Per-step fields recorded for the trajectory plots (Figs. 2, 7 and 8a), in this order.
@@ -62,15 +63,10 @@ _TRAJ_COLS = np.array([O_T, O_X, O_Y, O_PSI, O_D_SEP, O_D_CPA, O_V_CLOSING])
 def encounters(scenario: Scenario, seeds: np.ndarray | Sequence[int]) -> np.ndarray:
     """Initial states of the encounters reset with ``seeds``: shape (len(seeds), N, 3).
 
-    Row k equals what ``AcasParallelEnv.reset(seed=seeds[k])`` draws.
+    Row k equals what ``AcasParallelEnv.reset(seed=seeds[k])`` draws (compiled:
+    :func:`acas_marl.sim.sampling.sample_encounters`).
     """
-    from gymnasium.utils import seeding
-
-    seeds = np.asarray(seeds, dtype=np.int64)
-    out = np.empty((seeds.shape[0], len(scenario.aircraft), 3))
-    for k, s in enumerate(seeds.tolist()):
-        out[k] = scenario.sample_encounter(seeding.np_random(int(s))[0])
-    return out
+    return sample_encounters(scenario, seeds)
 
 
 # --- results ----------------------------------------------------------------------------------
@@ -221,6 +217,7 @@ def run_batched(
     slot_ep = np.full(M, -1, dtype=np.int64)
     # one policy_input view dict per aircraft (views stay valid: the core updates in place)
     infos = [core.policy_input(i) for i in range(N)]
+    uses_info = {i: bool(getattr(c, "uses_info", True)) for i, c in ctrl.items()}
     actions = np.zeros((M, N))
     chunk = max(M, 1024)
     bank_start = 0
@@ -270,8 +267,12 @@ def run_batched(
         else:  # the tail: only the encounters still flying
             live = np.flatnonzero(slot_ep >= 0)
             for i, c in ctrl.items():
-                sub = {k: v[live] for k, v in infos[i].items()}
-                actions[live, i] = c.act(core.obs[live, i], sub)
+                if uses_info[i]:
+                    sub = {k: v[live] for k, v in infos[i].items()}
+                    actions[live, i] = c.act(core.obs[live, i], sub)
+                else:  # the whole batch, finished rows ignored: a network's float32 rows then
+                    # come from one matrix shape and so do not depend on how many still fly
+                    actions[:, i] = c.act(core.obs[:, i], infos[i])
         core.step(actions)
         active = core.status == ACTIVE
         done_now = (slot_ep >= 0) & ~np.any(active, axis=1)

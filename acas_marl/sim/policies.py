@@ -51,6 +51,9 @@ class Policy:
 
     aircraft: AircraftSpec | None = None
     dt: float = 0.01
+    #: Whether :meth:`act` reads its ``info`` argument (False lets the batched engine skip
+    #: building it for the last, partly finished batch).
+    uses_info: bool = True
 
     def bind(self, aircraft: AircraftSpec, scenario: Scenario) -> None:
         self.aircraft = aircraft
@@ -62,6 +65,8 @@ class Policy:
 
 class StraightFlight(Policy):
     """a_lat = 0: the paper's traffic, and its fly-to-goal baseline (which starts on course)."""
+
+    uses_info = False
 
     def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
         return np.zeros(obs.shape[0])

@@ -1,0 +1,152 @@
+"""Both cores: :func:`run_batched` over the seed bank split between forked worker processes.
+
+The simulation core and the policy's forward pass each run on one thread; on a machine with
+``W`` cores, :func:`run_parallel` forks ``W`` workers (POSIX ``fork``: the compiled kernels,
+the loaded policy and the drawn encounters are inherited, nothing is pickled or compiled
+again), gives worker ``w`` the ``w``-th contiguous shard of the seeds, and lets each write its
+episodes straight into output arrays in shared memory. An episode's result does not depend on
+which other encounters share its batch (tests/test_evaluation.py), so the merged results are the
+ones :func:`run_batched` gives in one process, array for array (tests/test_workers.py).
+
+Where ``fork`` is unavailable (Windows, or a policy that cannot be forked) or the run is too small
+to gain (fewer than two batches), it runs in this process.
+"""
+
+from __future__ import annotations
+
+import itertools
+import mmap
+import multiprocessing as mp
+import os
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from acas_marl.evaluation.controllers import Controller
+from acas_marl.evaluation.engine import EpisodeResults, encounters, run_batched, trajectory_shape
+from acas_marl.sim.core import A_PATH, A_T_END
+from acas_marl.sim.scenario import Scenario
+
+__all__ = ["default_workers", "run_parallel"]
+
+
+def default_workers() -> int:
+    """The cores this process may use (``os.sched_getaffinity`` where it exists)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS, Windows
+        return max(1, os.cpu_count() or 1)
+
+
+def _shared(shape: tuple[int, ...], dtype: Any, fill: float | int = 0) -> np.ndarray:
+    """A zero-copy array in anonymous shared memory (inherited by forked children)."""
+    n = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    buf = mmap.mmap(-1, max(n, 1))
+    arr = np.frombuffer(buf, dtype=dtype, count=int(np.prod(shape))).reshape(shape)
+    arr[...] = fill
+    return arr
+
+
+def _shards(n: int, workers: int) -> list[tuple[int, int]]:
+    edges = np.linspace(0, n, workers + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in itertools.pairwise(edges.tolist()) if b > a]
+
+
+def run_parallel(
+    scenario: Scenario,
+    seeds: np.ndarray | Sequence[int],
+    controllers: Mapping[int, Controller],
+    workers: int | None = None,
+    batch: int = 4096,
+    record: int = 0,
+    record_stride: int = 1,
+    progress: Callable[[int], None] | None = None,
+    initial_states: np.ndarray | None = None,
+) -> EpisodeResults:
+    """:func:`run_batched` on ``workers`` processes; the same arguments and the same results.
+
+    Args:
+        workers: processes (default: :func:`default_workers`); 1 runs in this process.
+        (the rest): as :func:`acas_marl.evaluation.engine.run_batched`.
+
+    Raises:
+        RuntimeError: a worker failed (its error and traceback are in the message).
+    """
+    seeds = np.asarray(seeds, dtype=np.int64)
+    n = int(seeds.shape[0])
+    w = default_workers() if workers is None else int(workers)
+    if w < 1:
+        raise ValueError(f"workers must be >= 1, got {w}")
+    w = min(w, max(1, n // max(batch, 1)))  # each worker at least one full batch
+    if w == 1 or "fork" not in mp.get_all_start_methods():
+        return run_batched(scenario, seeds, controllers, batch=batch, record=record,
+                           record_stride=record_stride, progress=progress,
+                           initial_states=initial_states)
+    t0 = time.perf_counter()
+    init = encounters(scenario, seeds) if initial_states is None else initial_states
+    N = len(scenario.aircraft)
+    out_outcome = _shared((n, N), np.int8)
+    out_steps = _shared((n,), np.int64)
+    out_acc = _shared((n, N, A_T_END + 1 - A_PATH), np.float64)
+    tshape = trajectory_shape(scenario, n, record, record_stride)
+    out_traj = _shared(tshape, np.float32, np.nan) if tshape[0] else None
+    done = _shared((w,), np.int64)
+    shards = _shards(n, w)
+    ctx = mp.get_context("fork")
+    errors = ctx.SimpleQueue()
+
+    def work(k: int, lo: int, hi: int) -> None:
+        try:
+            def count(m: int) -> None:
+                done[k] += m
+
+            res = run_batched(
+                scenario, seeds[lo:hi], controllers, batch=batch,
+                record=max(0, min(record, n) - lo), record_stride=record_stride,
+                progress=count, initial_states=init[lo:hi],
+            )
+            out_outcome[lo:hi] = res.outcome
+            out_steps[lo:hi] = res.steps
+            out_acc[lo:hi] = res.acc
+            if out_traj is not None and res.trajectories is not None:
+                out_traj[lo : lo + res.trajectories.shape[0]] = res.trajectories
+        except BaseException:
+            errors.put(f"worker {k} (episodes {lo}-{hi - 1}): {traceback.format_exc()}")
+            os._exit(1)
+        os._exit(0)
+
+    procs = [ctx.Process(target=work, args=(k, lo, hi), daemon=True)
+             for k, (lo, hi) in enumerate(shards)]
+    reported = 0
+    try:
+        for p in procs:
+            p.start()
+        while any(p.is_alive() for p in procs):
+            time.sleep(0.05)
+            reported = _report(done, reported, progress)
+        reported = _report(done, reported, progress)
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+            p.join()
+    failed = [p for p in procs if p.exitcode != 0]
+    if failed:
+        msg = errors.get() if not errors.empty() else (
+            f"a worker exited with code {failed[0].exitcode}")
+        raise RuntimeError(f"parallel evaluation failed: {msg}")
+    return EpisodeResults(
+        scenario, seeds, np.array(out_outcome), np.array(out_steps), np.array(out_acc),
+        None if out_traj is None else np.array(out_traj), record_stride,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+def _report(done: np.ndarray, reported: int, progress: Callable[[int], None] | None) -> int:
+    now = int(done.sum())
+    if progress is not None and now > reported:
+        progress(now - reported)
+    return now

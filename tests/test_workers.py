@@ -1,0 +1,87 @@
+"""Evaluation split across forked workers gives run_batched's results (evaluation.workers)."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Mapping
+
+import numpy as np
+import pytest
+
+import acas_marl
+from acas_marl.evaluation.engine import (
+    baseline_controllers,
+    encounters,
+    policy_controllers,
+    run_batched,
+    scripted_controllers,
+)
+from acas_marl.evaluation.workers import _shards, run_parallel
+from acas_marl.sim.scenario_io import resolve_scenario
+
+pytestmark = pytest.mark.skipif("fork" not in mp.get_all_start_methods(),
+                                reason="needs the fork start method")
+
+
+def _same(a: object, b: object) -> None:
+    for field in ("outcome", "steps", "acc"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    ta, tb = a.trajectories, b.trajectories  # type: ignore[attr-defined]
+    assert (ta is None) == (tb is None)
+    if ta is not None:
+        np.testing.assert_array_equal(ta, tb)  # NaN == NaN here
+
+
+def test_shards_cover_the_seeds_in_order() -> None:
+    assert _shards(10, 3) == [(0, 3), (3, 7), (7, 10)]
+    assert _shards(2, 4) == [(0, 1), (1, 2)]
+
+
+@pytest.mark.parametrize("policy", ["baseline", "mvp", "pretrained"])
+def test_two_workers_give_the_one_process_results(policy: str) -> None:
+    sc = resolve_scenario("random_encounters" if policy == "mvp" else "paper")
+    ctrls: Mapping[int, object]
+    if policy == "baseline":
+        ctrls = baseline_controllers(sc)
+    elif policy == "mvp":
+        ctrls = scripted_controllers(sc, "mvp")
+    else:
+        from acas_marl import pretrained
+        from acas_marl.evaluation.controllers import load_policy
+        from acas_marl.run_record import resolve_policy
+
+        sc = resolve_policy("pretrained").scenario
+        assert sc is not None
+        ctrls = policy_controllers(sc, load_policy(pretrained.path("paper"), sc))
+    seeds = np.arange(10**9, 10**9 + 1500)
+    init = encounters(sc, seeds)
+    one = run_batched(sc, seeds, ctrls, batch=256, record=900, record_stride=3,  # type: ignore[arg-type]
+                      initial_states=init)
+    seen: list[int] = []
+    two = run_parallel(sc, seeds, ctrls, workers=2, batch=256, record=900,  # type: ignore[arg-type]
+                       record_stride=3, progress=seen.append, initial_states=init)
+    _same(one, two)
+    assert sum(seen) == len(seeds)
+    # without the drawn encounters: the workers' own draw is the same
+    _same(one, run_parallel(sc, seeds, ctrls, workers=2, batch=256, record=900,  # type: ignore[arg-type]
+                            record_stride=3))
+
+
+class _Broken:
+    def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
+        raise ZeroDivisionError("no actions here")
+
+
+def test_a_failing_worker_raises_with_its_error() -> None:
+    sc = acas_marl.paper()
+    with pytest.raises(RuntimeError, match="ZeroDivisionError: no actions here"):
+        run_parallel(sc, np.arange(600), {0: _Broken()}, workers=2, batch=100)
+
+
+def test_small_runs_and_one_worker_stay_in_process() -> None:
+    sc = acas_marl.paper()
+    ctrls = baseline_controllers(sc)
+    seeds = np.arange(50)
+    _same(run_batched(sc, seeds, ctrls, batch=64), run_parallel(sc, seeds, ctrls, batch=64))
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        run_parallel(sc, seeds, ctrls, workers=0)
