@@ -13,6 +13,9 @@ Sections:
       vs batched (``run_batched``), for the scripted baseline and an SB3 policy.
   (d) PPO training fps: 8 DummyVecEnv envs of the gym env vs BatchedVecEnv (8 and 64 envs) vs
       SB3 on a trivial env of the same spaces.
+  (e) the whole evaluation of a policy and its baseline (``acas-marl evaluate``'s work: the
+      encounters drawn, both runs, the summaries) on 10^6 encounters, encounter-steps/s with one
+      worker and with every core, vs section (b)'s plain-numpy straight flight.
 
 Every figure is the median of ``--repeats`` repeats (the machines are shared and noisy); the
 table also gives the spread (min-max). Timing never decides a test; tests/test_benchmarks.py
@@ -244,8 +247,10 @@ def _sb3_controller(ev: Any) -> tuple[Any, str, Any]:
     from acas_marl.envs.vec_env import BatchedVecEnv
 
     if "paper" in pretrained.available():
+        from acas_marl.run_record import resolve_policy
+
         path = pretrained.path("paper")
-        sc, _ = ev.resolve_scenario_arg(None, path)
+        sc = resolve_policy("pretrained").scenario or acas_marl.paper()
         return ev.load_policy(path, sc), "pretrained (paper)", sc
     sc = acas_marl.paper()
     model = PPO("MlpPolicy", BatchedVecEnv(sc, 1), seed=0, device="cpu")
@@ -263,7 +268,6 @@ def section_c(cfg: argparse.Namespace) -> list[Row]:
             "policy_controllers",
             "SB3Controller",
             "load_policy",
-            "resolve_scenario_arg",
         )
         missing = [n for n in needed if not hasattr(ev, n)]
         if missing:
@@ -345,6 +349,57 @@ def _evaluate_cli(cfg: argparse.Namespace, rows: list[Row]) -> list[Row]:
     row.target = f"<= 90 s; one-encounter path: ~{one:,.0f} s (projected from (c))"
     row.met = wall <= 90.0
     return [row]
+
+
+# --- (e) the whole evaluation ----------------------------------------------------------------
+def _evaluation_rate(ev: Any, sc: Any, ctrl: Any, seeds: np.ndarray, workers: int,
+                     batch: int) -> float:
+    """Encounter-steps/s of what ``acas-marl evaluate`` computes: the encounters drawn, the
+    policy's and the baseline's runs on them, both summaries and the comparison."""
+    from acas_marl.evaluation.workers import run_parallel
+
+    t0 = time.perf_counter()
+    init = ev.encounters(sc, seeds)
+    runs = [run_parallel(sc, seeds, c, workers=workers, batch=batch, initial_states=init)
+            for c in (ev.policy_controllers(sc, ctrl), ev.baseline_controllers(sc))]
+    ev.compare(runs[0], runs[1])
+    for r in runs:
+        ev.summarize(r)
+    dt = time.perf_counter() - t0
+    return float(sum(int(r.steps.sum()) for r in runs)) / dt
+
+
+def section_e(cfg: argparse.Namespace) -> list[Row]:
+    import torch
+
+    import acas_marl.evaluation as ev
+    from acas_marl.evaluation.workers import default_workers
+
+    torch.set_num_threads(1)
+    ctrl, label, sc = _sb3_controller(ev)
+    n = cfg.eval_episodes
+    seeds = np.arange(10**9, 10**9 + n)
+    cores = default_workers()
+    sec = (f"(e) evaluation of {label} and the baseline, {n:,} encounters at dt = {sc.dt:g} s "
+           "(encounters drawn, both runs, summaries)")
+    init = _encounters(cfg.encounters)
+    batch = baselines.NumpyBatch(cfg.encounters)
+    _numpy_rate(batch, init, 2)
+    _evaluation_rate(ev, sc, ctrl, seeds[: 2 * cfg.encounters], 1, cfg.encounters)  # warm-up
+    fns: list[Callable[[], float]] = [lambda: _numpy_rate(batch, init, cfg.core_steps)]
+    names = ["plain numpy straight flight (section (b)'s baseline)"]
+    for w in sorted({1, cores}):
+        fns.append(lambda w=w: _evaluation_rate(ev, sc, ctrl, seeds, w, cfg.encounters))
+        names.append(f"evaluate, {w} worker{'s' if w > 1 else ''}")
+    res = interleaved(fns, cfg.heavy_repeats)
+    rows = [Row(sec, names[0], res[0], "enc-steps/s")]
+    for name, vals in zip(names[1:], res[1:], strict=True):
+        row = Row(sec, name, vals, "enc-steps/s", names[0], ">= 2x plain numpy")
+        rows.append(row)
+    base = rows[0].median
+    for row in rows[1:]:
+        row.met = row.median >= 2.0 * base
+    return rows
 
 
 # --- (d) PPO training ------------------------------------------------------------------------
@@ -611,6 +666,7 @@ SECTIONS: dict[str, Callable[[argparse.Namespace], list[Row]]] = {
     "b": section_b,
     "c": section_c,
     "d": section_d,
+    "e": section_e,
 }
 
 
@@ -623,7 +679,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         default=str(ROOT / "docs" / "performance.md"),
         help="where --write-docs writes",
     )
-    p.add_argument("--sections", default="abcd", help="which sections to run, e.g. 'ab'")
+    p.add_argument("--sections", default="abcde", help="which sections to run, e.g. 'ab'")
     p.add_argument(
         "--repeats",
         type=int,
@@ -642,7 +698,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     bad = set(args.sections) - set(SECTIONS)
     if bad or not args.sections:
-        p.error(f"--sections takes letters from 'abcd', got {args.sections!r}")
+        p.error(f"--sections takes letters from 'abcde', got {args.sections!r}")
     if args.scale <= 0:
         p.error("--scale must be positive")
     if args.encounters < 1:
@@ -660,6 +716,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         args.batched_episodes = max(1, int(32 * s))
         args.rollout = max(8, int(128 * s))
         args.ppo_iterations = 1
+        args.eval_episodes = max(1, int(600 * s))
     else:
         args.heavy_repeats = args.repeats or 3
         args.repeats = args.repeats or 5
@@ -669,6 +726,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         args.batched_episodes = max(1, int(4096 * s))
         args.rollout = max(8, int(16384 * s))
         args.ppo_iterations = 1
+        args.eval_episodes = max(1, int(1_000_000 * s))
     if args.repeats < 1 or args.heavy_repeats < 1:
         p.error("--repeats must be >= 1")
     return args

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from acas_marl.envs.parallel import AcasParallelEnv
 from acas_marl.envs.wrappers import ScriptedAgents
@@ -167,6 +168,25 @@ def trajectory_shape(scenario: Scenario, n: int, record: int,
             len(TRAJECTORY_FIELDS))
 
 
+@njit(cache=True)
+def _finished(status: np.ndarray, slot_ep: np.ndarray, out: np.ndarray) -> int:
+    """Write into ``out`` the slots in use whose encounter has no ACTIVE aircraft left (in
+    slot order); return how many (one pass, instead of four array operations per step)."""
+    n = 0
+    for e in range(status.shape[0]):
+        if slot_ep[e] < 0:
+            continue
+        alive = False
+        for i in range(status.shape[1]):
+            if status[e, i] == ACTIVE:
+                alive = True
+                break
+        if not alive:
+            out[n] = e
+            n += 1
+    return n
+
+
 def run_batched(
     scenario: Scenario,
     seeds: np.ndarray | Sequence[int],
@@ -255,6 +275,7 @@ def run_batched(
         traj[eps, pos] = core.O[slots][:, :, _TRAJ_COLS]
 
     idx = np.arange(M, dtype=np.int64)
+    fin_buf = np.empty(M, dtype=np.int64)
     core.reset(take(M), idx)
     slot_ep[:] = np.arange(M)
     next_ep = M
@@ -274,14 +295,14 @@ def run_batched(
                     # come from one matrix shape and so do not depend on how many still fly
                     actions[:, i] = c.act(core.obs[:, i], infos[i])
         core.step(actions)
-        active = core.status == ACTIVE
-        done_now = (slot_ep >= 0) & ~np.any(active, axis=1)
-        running = np.flatnonzero((slot_ep >= 0) & ~done_now)
+        fin = fin_buf[: _finished(core.status, slot_ep, fin_buf)]
         if traj is not None:
-            record_rows(running, final=False)
-        fin = np.flatnonzero(done_now)
+            running = np.ones(M, dtype=np.bool_)
+            running[fin] = False
+            record_rows(np.flatnonzero(running & (slot_ep >= 0)), final=False)
         if fin.size == 0:
             continue
+        fin = fin.copy()
         record_rows(fin, final=True)
         eps = slot_ep[fin]
         outcome[eps] = core.status[fin]
