@@ -49,6 +49,9 @@ class _Program:
     """The start specification of a scenario as arrays (see :func:`_sample_kernel`)."""
 
     def __init__(self, sc: Scenario) -> None:
+        for ac in sc.aircraft:  # drawn values the kernel does not know (e.g. a speed range)
+            if not all(isinstance(getattr(ac, f), float | int) for f in ("speed", "r_collision")):
+                raise _UnsupportedError
         N = len(sc.aircraft)
         starts = [ac.start.options if isinstance(ac.start, StartChoice) else (ac.start,)
                   for ac in sc.aircraft]
