@@ -601,7 +601,7 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
         "## Machine",
         "",
         *[f"- {k}: {v}" for k, v in info.items()],
-        f"- budgets: repeats {cfg.repeats} ((a), (b)) / {cfg.heavy_repeats} ((c), (d)), "
+        f"- budgets: repeats {cfg.repeats} ((a), (b)) / {cfg.heavy_repeats} ((c), (d), (e)), "
         f"{cfg.seconds:g} s per env repeat, "
         f"{cfg.core_steps} core steps, {cfg.encounters:,} encounters, {cfg.ref_episodes} / "
         f"{cfg.batched_episodes:,} evaluation episodes, PPO {cfg.ppo_iterations} x "
@@ -639,6 +639,12 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
         "  *rollout fps* the samples / time spent collecting rollouts (env steps plus the policy's",
         "  forward pass). The trivial env has the same spaces, a constant observation and",
         "  1,000-step episodes: it is the most SB3 can do here.",
+        "- **(e)** what `acas-marl evaluate --policy pretrained --trajectories 0` computes, in",
+        f"  process: the {cfg.eval_episodes:,} encounters drawn from their seeds",
+        "  (`acas_marl.sim.sampling`), the policy's and the baseline's runs on them",
+        "  (`acas_marl.evaluation.workers.run_parallel`, with one worker and with every core),",
+        "  both summaries and the comparison; encounter-steps of both runs over the wall time,",
+        "  against section (b)'s plain-numpy straight flight measured in the same rounds.",
         "",
     ]
     learn = {
@@ -656,9 +662,22 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
             + ".",
             "",
         ]
+    kept = kept_blocks(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines))
-    print(f"wrote {path}")
+    path.write_text("\n".join(lines) + ("\n" + "\n\n".join(kept) + "\n" if kept else ""))
+    print(f"wrote {path}" + (f" (kept {len(kept)} block(s) other benchmarks wrote)" if kept else ""))
+
+
+def kept_blocks(path: Path) -> list[str]:
+    """The blocks ``<!-- NAME -->`` ... ``<!-- end NAME -->`` of ``path`` (written by the other
+    benchmarks, e.g. benchmarks/bench_torchrl.py), which a rewrite of the file keeps."""
+    import re
+
+    if not path.is_file():
+        return []
+    text = path.read_text()
+    pat = re.compile(r"^<!-- (?!end )([\w -]+?) -->$.*?^<!-- end \1 -->$", re.M | re.S)
+    return [m.group(0) for m in pat.finditer(text)]
 
 
 SECTIONS: dict[str, Callable[[argparse.Namespace], list[Row]]] = {

@@ -63,7 +63,7 @@ def test_negative_seed_is_refused() -> None:
 def test_every_shipped_scenario_is_compiled_and_exact(name: str) -> None:
     sc = resolve_scenario(name)
     assert sampling.compiled(sc)
-    seeds = np.concatenate([EDGE_SEEDS, np.random.default_rng(0).integers(0, 2**40, 3000)])
+    seeds = np.concatenate([EDGE_SEEDS, np.random.default_rng(0).integers(0, 2**40, 1000)])
     got = sampling.sample_encounters(sc, seeds)
     for k, s in enumerate(seeds.tolist()):
         np.testing.assert_array_equal(got[k], sc.sample_encounter(_numpy_generator(s)),

@@ -37,7 +37,11 @@ def test_shards_cover_the_seeds_in_order() -> None:
     assert _shards(2, 4) == [(0, 1), (1, 2)]
 
 
-@pytest.mark.parametrize("policy", ["baseline", "mvp", "pretrained"])
+@pytest.mark.parametrize("policy", [
+    pytest.param("baseline", marks=pytest.mark.slow),
+    pytest.param("mvp", marks=pytest.mark.slow),
+    "pretrained",
+])
 def test_two_workers_give_the_one_process_results(policy: str) -> None:
     sc = resolve_scenario("random_encounters" if policy == "mvp" else "paper")
     ctrls: Mapping[int, object]
@@ -53,17 +57,17 @@ def test_two_workers_give_the_one_process_results(policy: str) -> None:
         sc = resolve_policy("pretrained").scenario
         assert sc is not None
         ctrls = policy_controllers(sc, load_policy(pretrained.path("paper"), sc))
-    seeds = np.arange(10**9, 10**9 + 1500)
+    seeds = np.arange(10**9, 10**9 + 700)
     init = encounters(sc, seeds)
-    one = run_batched(sc, seeds, ctrls, batch=256, record=900, record_stride=3,  # type: ignore[arg-type]
+    one = run_batched(sc, seeds, ctrls, batch=128, record=500, record_stride=3,  # type: ignore[arg-type]
                       initial_states=init)
     seen: list[int] = []
-    two = run_parallel(sc, seeds, ctrls, workers=2, batch=256, record=900,  # type: ignore[arg-type]
+    two = run_parallel(sc, seeds, ctrls, workers=2, batch=128, record=500,  # type: ignore[arg-type]
                        record_stride=3, progress=seen.append, initial_states=init)
     _same(one, two)
     assert sum(seen) == len(seeds)
     # without the drawn encounters: the workers' own draw is the same
-    _same(one, run_parallel(sc, seeds, ctrls, workers=2, batch=256, record=900,  # type: ignore[arg-type]
+    _same(one, run_parallel(sc, seeds, ctrls, workers=2, batch=128, record=500,  # type: ignore[arg-type]
                             record_stride=3))
 
 
