@@ -44,7 +44,8 @@ TIMEOUT = int(Outcome.TIMEOUT)
 S_X, S_Y, S_PSI, S_COS, S_SIN, S_X0, S_Y0, S_DGOAL0, S_DDEVMAX, S_DGOALMAX = range(10)
 # per-episode accumulators
 A_PATH, A_MIN_DSEP, A_MIN_DCPA, A_T_THREAT, A_COST, A_RETURN, A_T_END = range(10, 17)
-NS = 17
+S_ALAT = 17  # the lateral acceleration of the last action (m/s^2)
+NS = 18
 
 # --- aircraft parameters P[i, :] --------------------------------------------------------------
 P_V, P_AMAX, P_RCOL, P_HAS_GOAL, P_GX, P_GY, P_RGOAL, P_TEAM = range(8)
@@ -70,8 +71,16 @@ NP = 8
     G_DIAG,
     G_VMAX,
     G_DDEVMAX,
-) = range(18)
-NG = 18
+    # the authors' code's departures from the paper, acas_marl.sim.authors_code.AuthorsCode
+    G_AC_TURN,
+    G_AC_EULER,
+    G_AC_END,
+    G_AC_TFIRST,
+    G_AC_CLOCK,
+    G_AC_ARCTAN,
+    G_AC_LOOK,
+) = range(25)
+NG = 25
 
 # --- outputs O[e, i, :]: raw SI values, the source of infos and metrics ------------------------
 (
@@ -217,8 +226,12 @@ def _outputs(
     K = int(G[G_N_INTR])
     sincos = G[G_SINCOS] > 0.5
     normalise = G[G_NORMALISE] > 0.5
-    d_t = 1.0 - t / T if G[G_TIME_DISC] > 0.5 else 1.0
-    if d_t < 0.0:
+    arctan = G[G_AC_ARCTAN] > 0.5
+    look = G[G_AC_LOOK] > 0.5
+    # the clock the observation and d_t read: the authors' counts observations (one ahead)
+    t_obs = (steps[e] + 1) * dt if G[G_AC_CLOCK] > 0.5 else t
+    d_t = 1.0 - t_obs / T if G[G_TIME_DISC] > 0.5 else 1.0
+    if d_t < 0.0 and G[G_AC_CLOCK] < 0.5:
         d_t = 0.0
     # pairwise geometry, once per pair (d_sep, d_cpa and v_closing are symmetric)
     for i in range(N):
@@ -226,6 +239,12 @@ def _outputs(
             c = P[i, P_V]
             vel[i, 0] = c * S[e, i, S_COS]
             vel[i, 1] = c * S[e, i, S_SIN]
+            if look:  # one step ahead, heading turned by (a_lat / V) dt degrees
+                psi1 = S[e, i, S_PSI] + math.radians(S[e, i, S_ALAT] / c * dt)
+                vel[i, 2] = c * math.cos(psi1)
+                vel[i, 3] = c * math.sin(psi1)
+                vel[i, 4] = S[e, i, S_X] + vel[i, 2] * dt
+                vel[i, 5] = S[e, i, S_Y] + vel[i, 3] * dt
     for i in range(N):
         if not present[i]:
             continue
@@ -241,12 +260,23 @@ def _outputs(
                     vel[j, 0],
                     vel[j, 1],
                 )
+                if look:
+                    _, _, vc = relative_geometry(
+                        vel[i, 4], vel[i, 5], vel[i, 2], vel[i, 3],
+                        vel[j, 4], vel[j, 5], vel[j, 2], vel[j, 3],
+                    )
                 pair[i, j, 0] = ds
                 pair[i, j, 1] = dc
                 pair[i, j, 2] = vc
                 pair[j, i, 0] = ds
                 pair[j, i, 1] = dc
                 pair[j, i, 2] = vc
+                if arctan:  # eq. 13 with arctan: the sign flips where (v_a - v_t)_x < 0
+                    vx = vel[i, 0] - vel[j, 0]
+                    if vx < 0.0:
+                        pair[i, j, 1] = -dc
+                    elif vx > 0.0:
+                        pair[j, i, 1] = -dc
     for i in range(N):
         if not present[i]:
             continue
@@ -323,7 +353,7 @@ def _outputs(
         O[e, i, O_R_STEP] = r_step
         O[e, i, O_D_T] = d_t if has_goal else 0.0
         # observation (eq. 21, acas_marl.sim.observation), then K intruder triples
-        OBS[e, i, 0] = t / T if normalise else t
+        OBS[e, i, 0] = t_obs / T if normalise else t_obs
         k = _put_angle(OBS, e, i, 1, psi_deg, S[e, i, S_SIN], S[e, i, S_COS], sincos, normalise)
         if has_goal:
             OBS[e, i, k] = d_dev / (v * T) if normalise else d_dev
@@ -415,6 +445,7 @@ def reset_kernel(
             S[e, i, A_COST] = 0.0
             S[e, i, A_RETURN] = 0.0
             S[e, i, A_T_END] = 0.0
+            S[e, i, S_ALAT] = 0.0
             ST[e, i] = ACTIVE
             present[i] = True
         for i in range(N):
@@ -450,11 +481,16 @@ def step_kernel(
     vel: Arr,
     old: Arr,
     flags: Arr,
+    hit: Arr,
 ) -> None:
     """Advance every live encounter by one step with ``actions[e, i]`` in [-1, 1] (clipped)."""
     E, N = ST.shape
     dt = G[G_DT]
     max_steps = int(G[G_MAX_STEPS])
+    turn_deg = G[G_AC_TURN] > 0.5
+    euler = G[G_AC_EULER] > 0.5
+    end_tests = G[G_AC_END] > 0.5
+    tfirst = G[G_AC_TFIRST] > 0.5
     any_goal = False
     for i in range(N):
         if P[i, P_HAS_GOAL] > 0.5:
@@ -480,16 +516,29 @@ def step_kernel(
                 elif a < -1.0:
                     a = -1.0
                 v = P[i, P_V]
-                x, y, psi, c, s = advance(
-                    S[e, i, S_X],
-                    S[e, i, S_Y],
-                    S[e, i, S_PSI],
-                    S[e, i, S_COS],
-                    S[e, i, S_SIN],
-                    v,
-                    turn_rate(a * P[i, P_AMAX], v),
-                    dt,
-                )
+                a_lat = a * P[i, P_AMAX]
+                S[e, i, S_ALAT] = a_lat
+                if turn_deg:  # the authors': a_lat / V degrees per step
+                    psi_dot = math.radians(a_lat / v) / dt
+                else:
+                    psi_dot = turn_rate(a_lat, v)
+                if euler:  # the authors': heading first, then straight along the new one
+                    psi = (S[e, i, S_PSI] + psi_dot * dt) % (2.0 * math.pi)
+                    c = math.cos(psi)
+                    s = math.sin(psi)
+                    x = S[e, i, S_X] + v * c * dt
+                    y = S[e, i, S_Y] + v * s * dt
+                else:
+                    x, y, psi, c, s = advance(
+                        S[e, i, S_X],
+                        S[e, i, S_Y],
+                        S[e, i, S_PSI],
+                        S[e, i, S_COS],
+                        S[e, i, S_SIN],
+                        v,
+                        psi_dot,
+                        dt,
+                    )
                 S[e, i, S_X] = x
                 S[e, i, S_Y] = y
                 S[e, i, S_PSI] = psi
@@ -498,43 +547,56 @@ def step_kernel(
                 S[e, i, A_PATH] += v * dt
         steps[e] += 1
         t = steps[e] * dt
-        # 2. collision: separation below R_i + R_j at any time in the step
+        # 2. collision: separation below R_i + R_j at any time in the step (the authors':
+        # at its end); hit: 1 collided, 2 inside the goal circle
+        for i in range(N):
+            hit[i] = 0
         for i in range(N):
             if not present[i]:
                 continue
             for j in range(i + 1, N):
                 if not present[j]:
                     continue
-                d = min_distance_in_step(
-                    old[i, 0],
-                    old[i, 1],
-                    S[e, i, S_X],
-                    S[e, i, S_Y],
-                    old[j, 0],
-                    old[j, 1],
-                    S[e, j, S_X],
-                    S[e, j, S_Y],
-                )
+                if end_tests:
+                    d = math.hypot(S[e, i, S_X] - S[e, j, S_X], S[e, i, S_Y] - S[e, j, S_Y])
+                else:
+                    d = min_distance_in_step(
+                        old[i, 0],
+                        old[i, 1],
+                        S[e, i, S_X],
+                        S[e, i, S_Y],
+                        old[j, 0],
+                        old[j, 1],
+                        S[e, j, S_X],
+                        S[e, j, S_Y],
+                    )
                 dmin[i] = min(dmin[i], d)
                 dmin[j] = min(dmin[j], d)
                 if d < P[i, P_RCOL] + P[j, P_RCOL]:
                     flags[i] = COLLISION
                     flags[j] = COLLISION
-        # 3. goal, 4. timeout
+                    hit[i] = 1
+                    hit[j] = 1
+        # 3. goal, 4. timeout (the authors': timeout first)
         timeout = steps[e] >= max_steps
         for i in range(N):
-            if present[i] and flags[i] == 0:
+            if present[i] and (flags[i] == 0 or tfirst):
                 if P[i, P_HAS_GOAL] > 0.5:
                     # swept like the collision test: the goal counts when the chord of the
                     # step passes within R_goal of it, so a large dt cannot jump over it
                     gx = P[i, P_GX]
                     gy = P[i, P_GY]
-                    dg = min_distance_in_step(
-                        old[i, 0], old[i, 1], S[e, i, S_X], S[e, i, S_Y], gx, gy, gx, gy
-                    )
+                    if end_tests:
+                        dg = math.hypot(S[e, i, S_X] - gx, S[e, i, S_Y] - gy)
+                    else:
+                        dg = min_distance_in_step(
+                            old[i, 0], old[i, 1], S[e, i, S_X], S[e, i, S_Y], gx, gy, gx, gy
+                        )
                     if dg < P[i, P_RGOAL]:
-                        flags[i] = GOAL
-                if flags[i] == 0 and timeout:
+                        hit[i] += 2
+                        if flags[i] == 0:
+                            flags[i] = GOAL
+                if timeout and (flags[i] == 0 or tfirst):
                     flags[i] = TIMEOUT
         # an aircraft without a goal stops when no aircraft with a goal flies any more
         if any_goal:
@@ -553,7 +615,12 @@ def step_kernel(
             if not present[i]:
                 continue
             r_term = 0.0
-            if P[i, P_HAS_GOAL] > 0.5:
+            if P[i, P_HAS_GOAL] > 0.5 and tfirst:  # the authors': apart from the outcome
+                if hit[i] & 1:
+                    r_term += G[G_R_COL]
+                if hit[i] & 2:
+                    r_term += G[G_R_GOAL]
+            elif P[i, P_HAS_GOAL] > 0.5:
                 if flags[i] == GOAL:
                     r_term = G[G_R_GOAL]
                 elif flags[i] == COLLISION:
@@ -641,6 +708,12 @@ def pack(scenario: Scenario) -> _Packed:
     G[G_DIAG] = sc.airspace.diagonal
     G[G_VMAX] = max(a.speed for a in sc.aircraft)
     G[G_DDEVMAX] = r.d_devmax if r.d_devmax is not None else -1.0
+    code = sc.authors_code
+    for k, on in ((G_AC_TURN, code.turn_rate), (G_AC_EULER, code.euler),
+                  (G_AC_END, code.end_of_step_tests), (G_AC_TFIRST, code.timeout_first),
+                  (G_AC_CLOCK, code.step_counter), (G_AC_ARCTAN, code.d_cpa_arctan),
+                  (G_AC_LOOK, code.v_closing_lookahead)):
+        G[k] = 1.0 if on else 0.0
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(G))):
         raise ScenarioError(
             f"scenario {sc.name!r}: a parameter is not finite; expected finite numbers "
@@ -682,8 +755,9 @@ class Core:
         self._pair = np.zeros((N, N, 3))
         self._order = np.zeros(max(N, 1), dtype=np.int64)
         self._old = np.zeros((N, 2))
-        self._vel = np.zeros((N, 2))
+        self._vel = np.zeros((N, 6))
         self._flags = np.zeros(N, dtype=np.int64)
+        self._hit = np.zeros(N, dtype=np.int64)
         self._policy_inputs: dict[int, dict[str, np.ndarray]] = {}
 
     def reset(self, init: np.ndarray, idx: np.ndarray | None = None) -> None:
@@ -731,6 +805,7 @@ class Core:
             self._vel,
             self._old,
             self._flags,
+            self._hit,
         )
 
     @property

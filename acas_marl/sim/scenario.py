@@ -21,6 +21,7 @@ import numpy as np
 
 from acas_marl.errors import ScenarioError
 from acas_marl.sim import limits as lim
+from acas_marl.sim.authors_code import AuthorsCode
 from acas_marl.sim.limits import Fail, check_flag, check_number, check_type, is_int, show
 from acas_marl.sim.physics import norm
 
@@ -192,6 +193,7 @@ class Scenario:
     observation: ObservationParams = field(default_factory=ObservationParams)
     reward_mode: RewardMode = "independent"
     description: str = ""
+    authors_code: AuthorsCode = field(default_factory=AuthorsCode)  # docs/scenarios.md
 
     @property
     def agents(self) -> tuple[str, ...]:
@@ -251,7 +253,7 @@ class Scenario:
                 )
             overrides["t_episode"] = int(n) * overrides.get("dt", self.dt)
         for key, cls in (("observation", ObservationParams), ("reward", RewardParams),
-                         ("airspace", Airspace)):
+                         ("airspace", Airspace), ("authors_code", AuthorsCode)):
             value = overrides.get(key)
             if isinstance(value, Mapping):
                 names = {f.name for f in fields(cls)}

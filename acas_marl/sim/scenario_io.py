@@ -30,6 +30,7 @@ from typing import Any, cast
 import yaml
 
 from acas_marl.errors import ScenarioError
+from acas_marl.sim.authors_code import as_dict as authors_code_dict
 from acas_marl.sim.limits import show
 from acas_marl.sim.policies import code_trusted
 from acas_marl.sim.scenario import (
@@ -265,7 +266,7 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
             }
         )
     r = sc.reward
-    return {
+    out: dict[str, Any] = {
         "version": FORMAT_VERSION,
         "name": sc.name,
         "description": sc.description,
@@ -288,6 +289,9 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
         },
         "reward_mode": sc.reward_mode,
     }
+    if sc.authors_code.any:  # written only when set, so other scenarios' files are unchanged
+        out["authors_code"] = authors_code_dict(sc.authors_code)
+    return out
 
 
 def dump_scenario(sc: Scenario) -> str:

@@ -16,6 +16,7 @@ from typing import Any, NoReturn, get_args
 import yaml
 
 from acas_marl.errors import ScenarioError
+from acas_marl.sim.authors_code import SWITCHES, AuthorsCode
 from acas_marl.sim.limits import finite, show
 from acas_marl.sim.scenario import (
     G0,
@@ -51,6 +52,7 @@ TOP_KEYS = (
     "reward",
     "observation",
     "reward_mode",
+    "authors_code",
 )
 AIRCRAFT_KEYS = (
     "name",
@@ -294,6 +296,11 @@ class Parser:
             kwargs["observation"] = self.observation(m["observation"])
         if "reward_mode" in m:
             kwargs["reward_mode"] = self.choice(m["reward_mode"], "reward_mode", REWARD_MODES)
+        if "authors_code" in m:
+            a = self.mapping(m["authors_code"], "authors_code", SWITCHES)
+            kwargs["authors_code"] = AuthorsCode(
+                **{k: self.boolean(v, f"authors_code.{k}") for k, v in a.items()}
+            )
         items = self.sequence(m["aircraft"], "aircraft", "a list of aircraft")
         if not items:
             self.fail("aircraft", "expected a list of at least one aircraft, found an empty list")

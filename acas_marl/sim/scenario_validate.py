@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from acas_marl.sim.authors_code import check_authors_code
 from acas_marl.sim.limits import show
 from acas_marl.sim.policies import POLICIES, FlyToGoal, UntrustedCodeError, policy_class
 from acas_marl.sim.scenario import (
@@ -84,6 +85,7 @@ def validate(sc: Scenario, ctx: Context, trust: bool | None = None) -> Scenario:
     if not isinstance(sc, Scenario):
         ctx.fail("", f"expected a Scenario, found {show(sc)}")
     check_limits(sc, ctx.fail)
+    check_authors_code(ctx.fail, sc.authors_code)
     w, h = sc.airspace.width, sc.airspace.height
     seen: dict[str, int] = {}
     for i, ac in enumerate(sc.aircraft):
