@@ -28,7 +28,10 @@ from typing import Any
 PX = 5.0
 DEFAULT_MIRROR = "/work/.mirror/Christos-14+gym-ACAS2D/repo"
 #: The files of theirs that the env needs (their repository also holds models and logs).
-FILES = ("gym_ACAS2D/__init__.py", "gym_ACAS2D/settings.py", "gym_ACAS2D/envs")
+FILES = ("gym_ACAS2D/__init__.py", "gym_ACAS2D/settings.py", "gym_ACAS2D/envs",
+         "gym_ACAS2D/models/best_model_1048576_11/best_model.zip")
+#: Their shipped best model (SB3 1.1, trained 917,504 steps), relative to the located folder.
+BEST_MODEL = "gym_ACAS2D/models/best_model_1048576_11/best_model.zip"
 
 
 def locate(tmp: Path) -> tuple[Path | None, str]:

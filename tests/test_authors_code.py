@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from authors_env import PX, authors_modules, locate, start
+from authors_env import BEST_MODEL, PX, authors_modules, locate, start
 from gymnasium.utils import seeding
 
 from acas_marl.errors import ScenarioError
@@ -218,3 +218,55 @@ def test_authors_env_equals_their_code_step_by_step(tmp_path: Path) -> None:
     assert {GOAL, COLLISION, TIMEOUT} <= set(outcomes), outcomes
     assert worst["flips"] > 0
     print("largest differences:", worst, "outcomes:", np.bincount(outcomes))
+
+
+def _fly(env: object, core: Core, model: object, init: np.ndarray) -> tuple[int, int, float]:
+    """Their model in their env and in acas_marl's core from ``init``: (their outcome, ours,
+    largest position difference in m)."""
+    obs = start(env, init)
+    core.reset(init[None])
+    ours = core.obs[0, 0].copy()
+    diff = 0.0
+    done, ours_done = False, False
+    theirs_out = ours_out = 0
+    while not (done and ours_done):
+        if not done:
+            a, _ = model.predict(obs, deterministic=True)  # type: ignore[attr-defined]
+            obs, _, done, _ = env.step(np.clip(a, -1, 1))  # type: ignore[attr-defined]
+            if done:
+                theirs_out = {1: GOAL, 2: COLLISION, 3: TIMEOUT}[env.game.outcome]  # type: ignore[attr-defined]
+        if not ours_done:
+            b, _ = model.predict(ours, deterministic=True)  # type: ignore[attr-defined]
+            core.step(np.array([[float(np.clip(b[0], -1, 1)), 0.0]]))
+            ours = core.obs[0, 0].copy()
+            ours_done = core.status[0, 0] != ACTIVE
+            if ours_done:
+                ours_out = int(core.status[0, 0])
+        if not (done or ours_done):
+            g = env.game  # type: ignore[attr-defined]
+            diff = max(diff, abs(g.player.x / PX - core.S[0, 0, S_X]),
+                       abs(g.player.y / PX - core.S[0, 0, S_Y]))
+    return theirs_out, ours_out, diff
+
+
+@pytest.mark.slow
+def test_their_shipped_model_flies_the_same_in_both(tmp_path: Path) -> None:
+    """Their best model (SB3 1.1, old gym spaces, read without unpickling) on the same 100
+    encounters in their env and in ``authors_env``: the same outcome every time, the tracks
+    within 1e-3 m (acas_marl's observations are float32, theirs float64)."""
+    from acas_marl.policy_file import load_safe
+
+    root, why = locate(tmp_path)
+    if root is None:
+        pytest.skip(why)
+    model = load_safe(root / BEST_MODEL)
+    assert model.sb3_version == "1.1.0"
+    sc = load_scenario("authors_env")
+    core = Core(sc, 1)
+    with authors_modules(root) as m:
+        env = m.environment.ACAS2DEnv()
+        results = [_fly(env, core, model, sc.sample_encounter(seeding.np_random(n)[0]))
+                   for n in range(100)]
+    assert all(t == o for t, o, _ in results), results
+    assert max(d for _, _, d in results) <= 1e-3
+    assert sum(t == GOAL for t, _, _ in results) == 100
