@@ -14,6 +14,8 @@ one resumed from its last checkpoint, so the same command continues the table::
 
     nice -n 19 python experiments/ablation_authors_code.py --out runs/ablation
     python experiments/ablation_authors_code.py --out runs/ablation --table   # the results
+    python experiments/ablation_authors_code.py --out runs/ablation \
+        --figure docs/figures/replication/ablation.png                      # the curves
 """
 
 from __future__ import annotations
@@ -135,15 +137,48 @@ def table(out: Path) -> None:
         print(f"| {row} | {seed} | {show('best_model')} | {show(top)} ({top}) | {show(last)} |")
 
 
+def figure(out: Path, dest: Path) -> None:
+    """The training curves: GOAL of each run's periodic 10-episode evaluations."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for row, seed in QUEUE:
+        f = out / f"{row}-s{seed}" / "evaluations.csv"
+        if not f.is_file():
+            continue
+        with f.open() as fh:
+            rows = list(csv.DictReader(fh))
+        ax.plot([int(r["timesteps"]) for r in rows], [int(r["goal"]) for r in rows],
+                marker=".", label=f"{row} s{seed}", ls="-" if seed == 0 else "--")
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("GOAL of 10 evaluation episodes")
+    ax.set_xlim(0, STEPS)
+    ax.set_ylim(-0.5, 10.5)
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(dest, dpi=80)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("runs/ablation"))
     p.add_argument("--only", nargs="*", help="ROW-sSEED runs to make (default: the queue)")
     p.add_argument("--table", action="store_true", help="print the table and stop")
+    p.add_argument("--figure", type=Path, help="draw the training curves there and stop")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
-    if a.table:
-        table(a.out)
+    if a.table or a.figure:
+        if a.table:
+            table(a.out)
+        if a.figure:
+            figure(a.out, a.figure)
         return 0
     for row, seed in QUEUE:
         if a.only and f"{row}-s{seed}" not in a.only:

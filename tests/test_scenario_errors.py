@@ -89,7 +89,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "t_epsiode: 10.0",
         "{file}, line 5: t_epsiode: unknown key 't_epsiode'; did you mean 't_episode'? "
         "(expected one of: version, name, description, airspace, dt, t_episode, aircraft, "
-        "reward, observation, reward_mode)",
+        "reward, observation, reward_mode, authors_code)",
     ),
     (
         "unknown_aircraft_key",

@@ -217,12 +217,11 @@ class Scenario:
     def with_overrides(self, **overrides: Any) -> Scenario:
         """Return a copy with top-level fields replaced (``dt``, ``t_episode``, ...).
 
-        ``max_cycles=N`` (PettingZoo's convention) sets ``t_episode = N * dt``.
-        ``observation``, ``reward`` and ``airspace`` may also be mappings of some of their
-        fields (``observation={"n_intruders": 2}``). The result is checked against the limits
-        every scenario meets (:func:`check_limits`; docs/scenarios.md#limits);
-        :func:`acas_marl.sim.scenario_io.resolve_scenario` adds the checks that involve the
-        whole scenario (starts inside the airspace, controls).
+        ``max_cycles=N`` (PettingZoo's convention) sets ``t_episode = N * dt``. ``observation``,
+        ``reward``, ``airspace`` and ``authors_code`` may be mappings of some of their fields
+        (``observation={"n_intruders": 2}``). The result is checked against the limits every
+        scenario meets (:func:`check_limits`); :func:`~acas_marl.sim.scenario_io.resolve_scenario`
+        adds the checks that involve the whole scenario (starts inside the airspace, controls).
 
         Raises:
             ScenarioError: a bad value (one line naming the field and what is expected).
