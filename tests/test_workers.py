@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from collections.abc import Mapping
 
 import numpy as np
@@ -16,11 +15,10 @@ from acas_marl.evaluation.engine import (
     run_batched,
     scripted_controllers,
 )
-from acas_marl.evaluation.workers import _shards, run_parallel
+from acas_marl.evaluation.workers import _can_fork, _shards, run_parallel
 from acas_marl.sim.scenario_io import resolve_scenario
 
-pytestmark = pytest.mark.skipif("fork" not in mp.get_all_start_methods(),
-                                reason="needs the fork start method")
+pytestmark = pytest.mark.skipif(not _can_fork(), reason="workers fork on Linux only")
 
 
 def _same(a: object, b: object) -> None:

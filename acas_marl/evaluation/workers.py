@@ -8,8 +8,9 @@ episodes straight into output arrays in shared memory. An episode's result does 
 which other encounters share its batch (tests/test_evaluation.py), so the merged results are the
 ones :func:`run_batched` gives in one process, array for array (tests/test_workers.py).
 
-Where ``fork`` is unavailable (Windows, or a policy that cannot be forked) or the run is too small
-to gain (fewer than two batches), it runs in this process.
+Workers are used on Linux only (``fork`` is missing on Windows and unsafe with macOS's system
+frameworks); elsewhere, or where the run is too small to gain (fewer than two full batches), it
+runs in this process. Seeds, progress and the merged arrays are the same either way.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import itertools
 import mmap
 import multiprocessing as mp
 import os
+import sys
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
@@ -39,6 +41,10 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - macOS, Windows
         return max(1, os.cpu_count() or 1)
+
+
+def _can_fork() -> bool:
+    return sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
 
 
 def _shared(shape: tuple[int, ...], dtype: Any, fill: float | int = 0) -> np.ndarray:
@@ -81,7 +87,7 @@ def run_parallel(
     if w < 1:
         raise ValueError(f"workers must be >= 1, got {w}")
     w = min(w, max(1, n // max(batch, 1)))  # each worker at least one full batch
-    if w == 1 or "fork" not in mp.get_all_start_methods():
+    if w == 1 or not _can_fork():
         return run_batched(scenario, seeds, controllers, batch=batch, record=record,
                            record_stride=record_stride, progress=progress,
                            initial_states=initial_states)
