@@ -28,7 +28,8 @@ import numpy as np
 from scipy import stats
 
 from acas_marl.evaluation.controllers import Controller
-from acas_marl.evaluation.engine import primary_aircraft, run_batched
+from acas_marl.evaluation.engine import primary_aircraft
+from acas_marl.evaluation.workers import run_parallel
 from acas_marl.sim.core import COLLISION
 from acas_marl.sim.scenario import RelativeStart, Scenario, StartChoice, StartState, Uniform
 
@@ -297,14 +298,16 @@ Simulator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 def simulator(scenario: Scenario, controllers: Mapping[int, Controller],
-              batch: int = 4096) -> Simulator:
+              batch: int = 4096, workers: int | None = None) -> Simulator:
     """A function from initial states (n, N, 3) to (NMAC of the primary aircraft (n,) bool,
-    its minimum separation (n,) m), flown by :func:`run_batched`."""
+    its minimum separation (n,) m), flown by :func:`acas_marl.evaluation.workers.run_parallel`
+    (``workers`` processes, default every core; the results do not depend on it)."""
     i0 = primary_aircraft(scenario)
 
     def sim(init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = init.shape[0]
-        res = run_batched(scenario, np.arange(n), controllers, batch=batch, initial_states=init)
+        res = run_parallel(scenario, np.arange(n), controllers, workers=workers, batch=batch,
+                           initial_states=init)
         return res.outcome[:, i0] == COLLISION, res.metric("min_d_sep", i0).copy()
 
     return sim
