@@ -10,6 +10,7 @@ from typing import Any
 
 from acas_marl.errors import UserError
 from acas_marl.evaluation.controllers import Controller, load_policy
+from acas_marl.evaluation.distributed import ControllerRecipe, evaluate_on_ray
 from acas_marl.evaluation.engine import (
     EpisodeResults,
     baseline_controllers,
@@ -81,6 +82,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "encounters (acas_marl.evaluation.oracle: a turn-hold-return "
                              "search; needs every other aircraft scripted)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="fly the episodes as Ray tasks: 'local' (a Ray instance on this "
+                             "machine for the run), 'auto' (the cluster this machine belongs "
+                             "to) or a cluster address; same results as without (needs "
+                             "acas_marl[ray]; docs/scaling.md)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="with --ray: tasks in flight at once (default: the cluster's CPUs)")
     parser.add_argument("--trust-policy", action="store_true",
                         help="load the policy with SB3's own loader, which unpickles the file "
                              "and so runs any code it carries: only for files you trust "
@@ -134,6 +142,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     if args.out is not None:
         out = stack.enter_context(ResultDirectory(args.out, overwrite=args.overwrite))
     runs: dict[str, dict[int, Controller]] = {}
+    if args.workers is not None and args.ray is None:
+        raise UserError("--workers is for --ray runs; add --ray local (or a cluster address)")
     if args.oracle:
         check_oracle_scenario(sc, primary_aircraft(sc))
     if kind == "baseline":
@@ -156,9 +166,14 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     results: dict[str, EpisodeResults] = {}
     from tqdm import tqdm
 
-    init = encounters(sc, seeds)
-
-    for name, ctrls in runs.items():
+    # drawn once for both runs here (Ray workers draw their own shards')
+    init = encounters(sc, seeds) if args.ray is None or args.oracle else None
+    if args.ray is not None:  # the same runs as Ray tasks (acas_marl.evaluation.distributed)
+        results = evaluate_on_ray(
+            sc, seeds, _recipes(runs, kind, args, ppath), args.ray, args.workers,
+            batch=args.batch, record=args.trajectories, record_stride=args.trajectory_stride,
+            show_progress=not args.no_progress)
+    for name, ctrls in runs.items() if args.ray is None else ():
         with tqdm(total=args.episodes, desc=name, unit="ep", disable=args.no_progress,
                   dynamic_ncols=True, smoothing=0.1, file=sys.stderr) as bar:
             results[name] = run_parallel(
@@ -199,7 +214,13 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
 
         summary["per_aircraft"] = per_aircraft_summary(results["policy"], results["baseline"])
     summary["wall_s"] = sum(r.wall_s for k, r in results.items() if k in runs)
+    if args.ray is not None:
+        r0 = results["baseline"].extra
+        summary["ray"] = {"address": args.ray, "shards": r0["shards"],
+                          "worker_pids": r0["worker_pids"],
+                          "retried": sum(results[k].extra["retried"] for k in runs)}
     if args.oracle:
+        assert init is not None
         mask = avoidable(sc, init).avoidable
         summary["oracle"] = {k: conditional_nmac(results[k], mask) for k in ("policy", "baseline")}
     print(format_report(summary))
@@ -210,6 +231,17 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     if out is not None:
         _write(out, summary, results, kind, args)
     return 0
+
+
+def _recipes(runs: dict[str, dict[int, Controller]], kind: str, args: argparse.Namespace,
+             ppath: Any) -> dict[str, ControllerRecipe]:
+    """What each Ray worker needs to build the controllers of ``runs`` itself."""
+    recipes = {"baseline": ControllerRecipe("baseline")}
+    if kind == "scripted":
+        recipes["policy"] = ControllerRecipe("scripted", name=args.policy)
+    elif "policy" in runs:
+        recipes["policy"] = ControllerRecipe.from_file(ppath, trust=args.trust_policy)
+    return {k: recipes[k] for k in runs}
 
 
 def _write(out: ResultDirectory, summary: dict[str, Any], results: dict[str, EpisodeResults],
