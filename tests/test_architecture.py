@@ -5,7 +5,8 @@ the layers below it, never above::
 
     base        errors, version, seeding, pretrained
     sim         physics, core, observation, outcome, scenario*, policies
-    envs        parallel, single_agent, vec_env, shared_policy, wrappers, info, rendering
+    envs        parallel, single_agent, vec_env, shared_policy, wrappers, info, rendering;
+                the adapters torchrl and rllib (optional extras)
     records     run_record, policy_zip, policy_file
     evaluation  stats, controllers, engine, summary, multi_agent, files, report
     training    hyperparams, envs, monitor, trainer
@@ -27,6 +28,8 @@ LAYERS: dict[str, int] = {
     "acas_marl.pretrained": 0,
     "acas_marl.sim": 1,
     "acas_marl.envs": 2,
+    "acas_marl.torchrl": 2,  # env adapters for other RL libraries (optional extras)
+    "acas_marl.rllib": 2,
     "acas_marl.run_record": 3,
     "acas_marl.policy_file": 3,
     "acas_marl.policy_zip": 3,

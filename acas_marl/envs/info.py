@@ -7,6 +7,11 @@ but ``intruder`` and ``reward`` (the geometry ``d_sep``, ``d_cpa``, ``v_closing`
 geometry ``d_goal``, ``d_dev``, ``phi_goal`` (aircraft with a goal only), each reward component,
 the safety ``cost``), then ``intruder`` (the name of the most threatening other aircraft, or
 None) and ``outcome`` (``"goal"``, ``"collision"``, ``"timeout"``, or None while flying).
+
+With ``numeric=True`` every value is a number, for consumers that stack infos into tensors
+(TorchRL's ``PettingZooWrapper``): ``intruder`` is the index of that aircraft in the scenario
+(-1 for none) and ``outcome`` the :class:`acas_marl.sim.outcome.Outcome` code (1 while
+flying, then 2 goal, 3 collision, 4 timeout), both ``int``.
 """
 
 from __future__ import annotations
@@ -29,8 +34,9 @@ GOAL_KEYS: tuple[str, ...] = ("d_goal", "d_dev", "phi_goal")
 class InfoBuilder:
     """Builds aircraft ``index``'s infos of ``scenario`` from a :class:`Core`'s arrays."""
 
-    def __init__(self, scenario: Scenario, index: int) -> None:
+    def __init__(self, scenario: Scenario, index: int, numeric: bool = False) -> None:
         self.index = index
+        self.numeric = bool(numeric)
         has_goal = scenario.aircraft[index].goal is not None
         self.keys: tuple[str, ...] = (
             INFO_KEYS if has_goal else tuple(k for k in INFO_KEYS if k not in GOAL_KEYS)
@@ -51,6 +57,13 @@ class InfoBuilder:
         intruders = O[:, O_INTRUDER].astype(np.int64).tolist()
         names, keys = self._names, self.keys
         out = []
+        if self.numeric:
+            for row, j, s in zip(rows, intruders, status.tolist(), strict=True):
+                num: dict[str, Any] = dict(zip(keys, row, strict=True))
+                num["intruder"] = j if j >= 0 else -1
+                num["outcome"] = int(s)
+                out.append(num)
+            return out
         for row, j, s in zip(rows, intruders, status.tolist(), strict=True):
             info: dict[str, Any] = dict(zip(keys, row, strict=True))
             info["intruder"] = names[j] if j >= 0 else None

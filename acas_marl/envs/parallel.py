@@ -127,7 +127,11 @@ class AcasParallelEnv(ParallelEnv):
     ``scenario``: a :class:`acas_marl.sim.scenario.Scenario`, a shipped name or a YAML path
     (default ``"paper"``). ``render_mode``: None, ``"rgb_array"`` or ``"human"``.
     ``**overrides``: scenario fields to replace (``dt``, ``t_episode``, ...), and
-    ``max_cycles`` (steps per episode, PettingZoo's convention).
+    ``max_cycles`` (steps per episode, PettingZoo's convention). ``numeric_infos``: every info
+    value a number (``intruder`` the aircraft's index, -1 for none; ``outcome`` the
+    ``Outcome`` code, 1 while flying), for consumers that stack infos into tensors such as
+    TorchRL's ``PettingZooWrapper`` (``acas_marl.torchrl.pettingzoo_env``); default False: the
+    names and labels above.
 
     ## Version History
     * v0: initial release.
@@ -144,6 +148,7 @@ class AcasParallelEnv(ParallelEnv):
         self,
         scenario: Scenario | str | None = "paper",
         render_mode: str | None = None,
+        numeric_infos: bool = False,
         **overrides: Any,
     ) -> None:
         sc = resolve_scenario(scenario, overrides)  # validated after the overrides
@@ -166,7 +171,8 @@ class AcasParallelEnv(ParallelEnv):
             low, high = observation_bounds(sc, i)
             self._observation_space[a] = spaces.Box(low, high, dtype=np.float32)
         self.observation_names = observation_names(sc)
-        self._info = [InfoBuilder(sc, i) for i in range(len(sc.aircraft))]
+        self.numeric_infos = bool(numeric_infos)
+        self._info = [InfoBuilder(sc, i, self.numeric_infos) for i in range(len(sc.aircraft))]
         self._actions = np.zeros((1, len(self.possible_agents)))
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._seeded = False
