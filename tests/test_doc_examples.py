@@ -88,6 +88,8 @@ EXEMPT_COMMANDS = {
     "pip install -e .": "installs the package itself",
     'pip install -e ".[dev]"': "installs the package itself",
     "pytest": "the test suite, which this test is part of",
+    "acas-marl evaluate --policy pretrained --episodes 20000 --ray local --workers 2":
+        "needs the extra [ray]; tests/test_distributed.py runs --ray local (slow)",
 }
 
 #: Blocks that are not code or commands: (document, first line of the block) -> reason.
@@ -97,6 +99,14 @@ EXEMPT_BLOCKS = {
     ("docs/scenarios.md", "my.yaml, line 19: aircraft[1].start.psi.uniform: expected [low, high] "
      "with low <= high, found [245.0, 185.0]"):
         "sample error messages (the loader's messages are tested in test_scenario_errors.py)",
+    ("docs/scaling.md", "ray start --head --port 6379                     # on the head node"):
+        "needs a Ray cluster of several machines",
+    ("docs/scaling.md", "import ray"):
+        "needs the extra [rllib] (its own venv); tests/test_rllib.py trains the same config",
+    ("docs/scaling.md", "from torchrl.envs.utils import check_env_specs"):
+        "needs the extra [torchrl]; tests/test_torchrl.py makes the same checks",
+    ("docs/scaling.md", "import torch"):
+        "needs the extra [torchrl]; tests/test_torchrl.py steps the same env",
     ("docs/security.md", '[project.entry-points."acas_marl.policies"]'):
         "a package's pyproject.toml (entry points are tested in test_hardening_scenarios.py)",
 }
