@@ -22,7 +22,7 @@ from acas_marl.seeding import eval_seeds
 from acas_marl.sim.scenario_io import resolve_scenario
 
 #: Summary entries that are timings or say how the run was spread, not what it found.
-TIMING_KEYS = {"wall_s", "episodes_per_s", "ray"}
+TIMING_KEYS = {"wall_s", "episodes_per_s", "ray", "workers"}
 
 
 def _strip(d: Any) -> Any:
@@ -65,12 +65,6 @@ def test_missing_ray_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
         distributed.import_ray()
 
 
-def test_workers_without_ray_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["evaluate", "--policy", "baseline", "--episodes", "10",
-                 "--workers", "2"]) == 2
-    assert "--workers is for --ray runs" in capsys.readouterr().err
-
-
 # --- on a local Ray instance (slow: Ray starts in ~15 s, each worker compiles the core) ------
 @pytest.fixture(scope="module")
 def ray_local() -> Any:
@@ -89,7 +83,9 @@ def test_ray_summary_is_the_local_one_on_20000_encounters(ray_local: Any, tmp_pa
     args = ("--policy", "baseline", "--episodes", "20000", "--seed", "4")
     local = _evaluate(tmp_path / "local", *args)
     on_ray = _evaluate(tmp_path / "ray", *args, "--ray", "local", "--workers", "2")
-    assert on_ray["ray"]["shards"] == 8 and len(on_ray["ray"]["worker_pids"]) == 2
+    # 4 shards: 8 (4 per worker) would hold less than one 4096 batch each
+    assert on_ray["ray"]["shards"] == 4 and len(on_ray["ray"]["worker_pids"]) == 2
+    assert on_ray["workers"] == 2
     assert local["policy"]["nmac"] > 100  # the baseline collides often: counts are compared
     assert _strip(on_ray) == _strip(local)
     assert on_ray["policy"]["worst"] == local["policy"]["worst"]
@@ -99,39 +95,14 @@ def test_ray_summary_is_the_local_one_on_20000_encounters(ray_local: Any, tmp_pa
 
 @pytest.mark.slow
 def test_ray_summary_of_a_learned_policy(ray_local: Any, tmp_path: Path) -> None:
-    """The pretrained zip travels to the workers as bytes and loads there the same way.
-
-    Counts and the worst encounters are the same; the metrics agree to float32 rounding:
-    torch's matrix product rounds a row differently with the number of rows it runs on, and
-    a shard's batches hold other rows than the local run's (the local run's own numbers move
-    by as much with ``--batch``).
-    """
+    """The pretrained zip travels to the workers as bytes and loads there the same way; the
+    network runs on full batches in every shard (each holds at least one), so its float32
+    actions, and everything after them, are the local run's."""
     args = ("--policy", "pretrained", "--episodes", "3000", "--batch", "512")
-    local = _strip(_evaluate(tmp_path / "local", *args))
-    on_ray = _strip(_evaluate(tmp_path / "ray", *args, "--ray", "local", "--workers", "2"))
-    for run in ("policy", "baseline"):
-        for key in ("outcomes", "nmac", "nmac_primary", "los", "p_nmac_ci95"):
-            assert on_ray[run][key] == local[run][key]
-        assert ([(w["seed"], w["outcome"], w["steps"]) for w in on_ray[run]["worst"]]
-                == [(w["seed"], w["outcome"], w["steps"]) for w in local[run]["worst"]])
-    assert on_ray["baseline"] == local["baseline"]  # straight flight: no network, exact
-    assert on_ray["paired_nmac"] == local["paired_nmac"]
-    _close(on_ray, local)
-
-
-def _close(a: Any, b: Any) -> None:
-    if isinstance(a, dict):
-        assert a.keys() == b.keys()
-        for k in a:
-            _close(a[k], b[k])
-    elif isinstance(a, list):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            _close(x, y)
-    elif isinstance(a, float) and isinstance(b, float):
-        assert a == pytest.approx(b, rel=1e-5, abs=1e-5)
-    else:
-        assert a == b
+    local = _evaluate(tmp_path / "local", *args)
+    on_ray = _evaluate(tmp_path / "ray", *args, "--ray", "local", "--workers", "2")
+    assert on_ray["ray"]["shards"] == 5
+    assert _strip(on_ray) == _strip(local)
 
 
 def crash_once(marker: str, *args: Any) -> dict[str, Any]:

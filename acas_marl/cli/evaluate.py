@@ -68,8 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="encounters simulated at once (default 4096)")
     parser.add_argument("--workers", type=int, default=None,
                         help="processes sharing the encounters (default: every core this "
-                             f"process may use, {default_workers()} here); the results do not "
-                             "depend on it")
+                             f"process may use, {default_workers()} here); with --ray: Ray "
+                             "tasks in flight at once (default: the cluster's CPUs); the "
+                             "results do not depend on it")
     parser.add_argument("--trajectories", type=int, default=1000,
                         help="record the per-step tracks of the first K episodes of each run "
                              "for the plots (default 1000; 0: none)")
@@ -87,8 +88,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "machine for the run), 'auto' (the cluster this machine belongs "
                              "to) or a cluster address; same results as without (needs "
                              "acas_marl[ray]; docs/scaling.md)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="with --ray: tasks in flight at once (default: the cluster's CPUs)")
     parser.add_argument("--trust-policy", action="store_true",
                         help="load the policy with SB3's own loader, which unpickles the file "
                              "and so runs any code it carries: only for files you trust "
@@ -142,8 +141,6 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     if args.out is not None:
         out = stack.enter_context(ResultDirectory(args.out, overwrite=args.overwrite))
     runs: dict[str, dict[int, Controller]] = {}
-    if args.workers is not None and args.ray is None:
-        raise UserError("--workers is for --ray runs; add --ray local (or a cluster address)")
     if args.oracle:
         check_oracle_scenario(sc, primary_aircraft(sc))
     if kind == "baseline":
@@ -199,7 +196,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         ) + " --seed SEED --out encounter.gif",
         "policy_path": None if ppath is None else str(ppath),
         "batch": args.batch,
-        "workers": default_workers() if args.workers is None else args.workers,
+        "workers": (default_workers() if args.workers is None else args.workers)
+                   if args.ray is None else results["baseline"].extra["workers"],
         "primary_aircraft": sc.aircraft[i0].name,
         "n_aircraft": len(sc.aircraft),
         "r_nmac": min((sc.aircraft[i0].r_collision + ac.r_collision

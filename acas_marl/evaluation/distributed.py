@@ -200,7 +200,8 @@ def run_sharded(
         recipe: how each worker builds the controllers.
         workers: tasks in flight at once (one CPU each).
         shards_per_worker: shards per worker (more shards: finer progress and smaller
-            retries, more per-task overhead).
+            retries, more per-task overhead); fewer where a shard would hold less than one
+            ``batch``.
         retries: submissions of a failed shard beyond its first.
         progress: called with the number of episodes of each shard as it finishes.
         task: the function a task runs (:func:`fly_shard`; tests replace it).
@@ -212,7 +213,12 @@ def run_sharded(
 
     t0 = time.perf_counter()
     seeds = np.asarray(seeds, dtype=np.int64)
-    plan = shards(int(seeds.shape[0]), max(1, workers) * max(1, shards_per_worker), record)
+    n = int(seeds.shape[0])
+    # every shard at least one full batch (as acas_marl.evaluation.workers does): a learned
+    # policy's network then always runs on batch-row matrices, whose float32 rows do not
+    # depend on the other rows, so the shards' episodes are the local run's to the last bit
+    plan = shards(n, min(max(1, workers) * max(1, shards_per_worker), max(1, n // batch)),
+                  record)
     remote = ray.remote(num_cpus=1, max_retries=0)(task)
     sc_ref = ray.put(scenario)
     recipe_ref = ray.put(recipe)
@@ -251,6 +257,7 @@ def run_sharded(
     res = merge(scenario, seeds, [parts[s.index] for s in plan], record_stride,
                 time.perf_counter() - t0)
     res.extra["retried"] = sum(t - 1 for t in tries.values())
+    res.extra["workers"] = int(workers)
     return res
 
 
