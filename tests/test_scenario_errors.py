@@ -89,7 +89,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "t_epsiode: 10.0",
         "{file}, line 5: t_epsiode: unknown key 't_epsiode'; did you mean 't_episode'? "
         "(expected one of: version, name, description, airspace, dt, t_episode, aircraft, "
-        "reward, observation, reward_mode, authors_code)",
+        "reward, observation, reward_mode, authors_code, traffic_count)",
     ),
     (
         "unknown_aircraft_key",
@@ -109,13 +109,15 @@ CASES: list[tuple[str, str, str, str]] = [
         "speed_wrong_type",
         "    speed: 40.0\n    start",
         "    speed: fast\n    start",
-        "{file}, line 9: aircraft[0].speed: expected a number (m/s), found 'fast'",
+        "{file}, line 9: aircraft[0].speed: expected a number (m/s) or {{uniform: [low, high]}}, "
+        "found 'fast'",
     ),
     (
         "speed_bool",
         "    speed: 40.0\n    start",
         "    speed: true\n    start",
-        "{file}, line 9: aircraft[0].speed: expected a number (m/s), found true",
+        "{file}, line 9: aircraft[0].speed: expected a number (m/s) or {{uniform: [low, high]}}, "
+        "found true",
     ),
     (
         "speed_zero",
@@ -297,6 +299,46 @@ CASES: list[tuple[str, str, str, str]] = [
         "{file}, line 16: aircraft[1].start: cannot draw a start: aircraft 'traffic_0': no "
         "start relative to 'ownship' inside the airspace and clear of the other aircraft in "
         "1000 draws; widen or move the t_cpa, d_cpa and approach_angle ranges",
+    ),
+    (
+        "speed_range_reversed",
+        "    speed: 40.0\n    r_collision",
+        "    speed: {uniform: [60.0, 20.0]}\n    r_collision",
+        "{file}, line 14: aircraft[1].speed.uniform: expected [low, high] with low <= high, "
+        "found [60.0, 20.0]",
+    ),
+    (
+        "speed_range_negative",
+        "    speed: 40.0\n    r_collision",
+        "    speed: {uniform: [-5.0, 20.0]}\n    r_collision",
+        "{file}, line 14: aircraft[1].speed.uniform[0]: expected a positive number (m/s), "
+        "found -5.0",
+    ),
+    (
+        "traffic_count_too_many",
+        "observation:\n  n_intruders: 1",
+        "traffic_count: {counts: [0, 1, 2]}\nobservation:\n  n_intruders: 1",
+        "{file}, line 20: traffic_count.counts[2]: expected an integer from 0 to 1 (the "
+        "aircraft that are not learning), found 2",
+    ),
+    (
+        "traffic_count_weights",
+        "observation:\n  n_intruders: 1",
+        "traffic_count: {counts: [0, 1], weights: [1.0]}\nobservation:\n  n_intruders: 1",
+        "{file}, line 20: traffic_count.weights: expected 2 weights (one per count), found 1",
+    ),
+    (
+        "traffic_count_unknown_key",
+        "observation:\n  n_intruders: 1",
+        "traffic_count: {count: [0, 1]}\nobservation:\n  n_intruders: 1",
+        "{file}, line 20: traffic_count.count: unknown key 'count'; did you mean 'counts'? "
+        "(expected one of: counts, weights)",
+    ),
+    (
+        "speed_scale_zero",
+        "  n_intruders: 1",
+        "  n_intruders: 1\n  speed_scale: 0.0",
+        "{file}, line 22: observation.speed_scale: expected a positive number (m/s), found 0.0",
     ),
 ]
 

@@ -22,7 +22,8 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None,
-                        help="scenario name or YAML path (default: paper)")
+                        help="scenario name or YAML path (default: the hyperparameter file's "
+                             "scenario, else paper)")
     parser.add_argument("--steps", type=int, default=None,
                         help=f"environment steps in total (default: {PAPER_STEPS} = 2^20, "
                              "or the hyperparameter file's n_timesteps)")

@@ -195,7 +195,8 @@ class AcasParallelEnv(ParallelEnv):
             self._seeded = True
         init = self.scenario.sample_encounter(self.np_random)
         self.core.reset(init[None])
-        self.agents = list(self.possible_agents)
+        flying = self.core.status[0] == ACTIVE  # traffic that sits this encounter out is not
+        self.agents = [a for a in self.possible_agents if flying[self._index[a]]]
         obs, infos = self._observe(self.agents)
         if self.render_mode is not None:
             self._trails = [[(float(x), float(y))] for x, y in init[:, :2]]

@@ -144,7 +144,7 @@ class BatchedVecEnv(VecEnv):
     def reset(self) -> VecEnvObs:
         """Start a new episode in every env (with the seeds of the last :meth:`seed`, if any)."""
         n = self.num_envs
-        init = np.empty((n, self.core.n_aircraft, 3))
+        init = np.empty((n, self.core.n_aircraft, self.scenario.encounter_columns))
         for k in range(n):
             s = self._seeds[k]
             rng = self._rngs[k]
@@ -198,7 +198,7 @@ class BatchedVecEnv(VecEnv):
             idx = np.flatnonzero(dones)
             now = round(time.time() - self._t_start, 6)
             S = core.S
-            init = np.empty((idx.shape[0], core.n_aircraft, 3))
+            init = np.empty((idx.shape[0], core.n_aircraft, self.scenario.encounter_columns))
             for m, k in enumerate(idx.tolist()):
                 info = infos[k] if self.full_info else self._raw_info(k)
                 info["TimeLimit.truncated"] = bool(status[k] == TIMEOUT)

@@ -62,7 +62,8 @@ _TRAJ_COLS = np.array([O_T, O_X, O_Y, O_PSI, O_D_SEP, O_D_CPA, O_V_CLOSING])
 
 # --- encounters -----------------------------------------------------------------------------------
 def encounters(scenario: Scenario, seeds: np.ndarray | Sequence[int]) -> np.ndarray:
-    """Initial states of the encounters reset with ``seeds``: shape (len(seeds), N, 3).
+    """Initial states of the encounters reset with ``seeds``: shape (len(seeds), N, C), C the
+    scenario's ``encounter_columns`` (3, or 5 where speeds are drawn or the traffic varies).
 
     Row k equals what ``AcasParallelEnv.reset(seed=seeds[k])`` draws (compiled:
     :func:`acas_marl.sim.sampling.sample_encounters`).
@@ -243,8 +244,9 @@ def run_batched(
     bank_start = 0
     if initial_states is not None:
         bank = np.asarray(initial_states, dtype=np.float64)
-        if bank.shape != (n, N, 3):
-            raise ValueError(f"initial_states must have shape {(n, N, 3)}, got {bank.shape}")
+        C = scenario.encounter_columns
+        if bank.shape != (n, N, C):
+            raise ValueError(f"initial_states must have shape {(n, N, C)}, got {bank.shape}")
     else:
         bank = encounters(scenario, seeds[:chunk])
     next_ep = 0

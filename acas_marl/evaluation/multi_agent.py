@@ -105,7 +105,7 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
     dpsi = heading_change(policy)
     offset = max_offset(policy)
     K = dpsi.shape[0]
-    speeds = np.array([ac.speed for ac in sc.aircraft], dtype=np.float64)
+    speeds = np.array([ac.speed_fixed for ac in sc.aircraft], dtype=np.float64)
     aircraft: dict[str, Any] = {}
     for i, ac in enumerate(sc.aircraft):
         goal = policy.outcome[:, i] == GOAL
@@ -116,14 +116,14 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
             name: int((policy.outcome[:, i] == code).sum())
             for code, name in ((GOAL, "goal"), (COLLISION, "collision"), (TIMEOUT, "timeout"))
         }
-        a_lat = np.radians(dpsi[:, i]) * ac.speed / np.maximum(t_end[:K], sc.dt) / G0
+        a_lat = np.radians(dpsi[:, i]) * ac.speed_fixed / np.maximum(t_end[:K], sc.dt) / G0
         aircraft[ac.name] = {
             "control": ac.control,
             "outcomes": counts,
             "p_goal": counts["goal"] / n,
             "p_goal_ci95": _ci(counts["goal"], n),
             "extra_path_m": _mean(extra[:, i]),
-            "extra_time_s": _mean(extra[:, i] / ac.speed),
+            "extra_time_s": _mean(extra[:, i] / ac.speed_fixed),
             "min_d_sep_m": _mean(policy.metric("min_d_sep", i)),
             "heading_change_deg": _mean(dpsi[:, i]),
             "max_offset_m": _mean(offset[:, i]),

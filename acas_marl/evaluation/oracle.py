@@ -117,7 +117,7 @@ def _fly(scenario: Scenario, init: np.ndarray, cand: np.ndarray, which: np.ndarr
         if not np.any(core.status == ACTIVE):
             break
         _schedule(np.ascontiguousarray(info["t"]), np.ascontiguousarray(info["psi"]),
-                  np.ascontiguousarray(info["phi_goal"]), cand, which, ac.speed,
+                  np.ascontiguousarray(info["phi_goal"]), cand, which, ac.speed_fixed,
                   ac.a_lat_max, scenario.dt, act)
         actions[:, own] = act
         for i, pol in others.items():

@@ -45,7 +45,9 @@ S_X, S_Y, S_PSI, S_COS, S_SIN, S_X0, S_Y0, S_DGOAL0, S_DDEVMAX, S_DGOALMAX = ran
 # per-episode accumulators
 A_PATH, A_MIN_DSEP, A_MIN_DCPA, A_T_THREAT, A_COST, A_RETURN, A_T_END = range(10, 17)
 S_ALAT = 17  # the lateral acceleration of the last action (m/s^2)
-NS = 18
+#: the aircraft's speed in this encounter (m/s): its scenario speed, or the one drawn
+S_V = 18
+NS = 19
 
 # --- aircraft parameters P[i, :] --------------------------------------------------------------
 P_V, P_AMAX, P_RCOL, P_HAS_GOAL, P_GX, P_GY, P_RGOAL, P_TEAM = range(8)
@@ -236,7 +238,7 @@ def _outputs(
     # pairwise geometry, once per pair (d_sep, d_cpa and v_closing are symmetric)
     for i in range(N):
         if present[i]:
-            c = P[i, P_V]
+            c = S[e, i, S_V]
             vel[i, 0] = c * S[e, i, S_COS]
             vel[i, 1] = c * S[e, i, S_SIN]
             if look:  # one step ahead, heading turned by (a_lat / V) dt degrees
@@ -280,7 +282,7 @@ def _outputs(
     for i in range(N):
         if not present[i]:
             continue
-        v = P[i, P_V]
+        v = S[e, i, S_V]
         psi_deg = math.degrees(S[e, i, S_PSI])
         O[e, i, O_T] = t
         O[e, i, O_X] = S[e, i, S_X]
@@ -413,9 +415,12 @@ def reset_kernel(
     order: Arr,
     vel: Arr,
 ) -> None:
-    """Start encounters ``idx`` from ``init[k] = (x, y, psi_deg)`` per aircraft."""
+    """Start encounters ``idx`` from ``init[k] = (x, y, psi_deg)`` per aircraft, or
+    ``(x, y, psi_deg, speed, flies)``: an aircraft with ``flies`` 0 sits the encounter out
+    (status ``IDLE``: it never moves, is never observed and never collides)."""
     N = S.shape[1]
     T = G[G_T]
+    wide = init.shape[2] >= 5
     for kk in range(idx.shape[0]):
         e = idx[kk]
         steps[e] = 0
@@ -428,6 +433,7 @@ def reset_kernel(
             S[e, i, S_SIN] = math.sin(psi)
             S[e, i, S_X0] = init[kk, i, 0]
             S[e, i, S_Y0] = init[kk, i, 1]
+            S[e, i, S_V] = init[kk, i, 3] if wide else P[i, P_V]
             if P[i, P_HAS_GOAL] > 0.5:
                 d0 = math.hypot(P[i, P_GX] - init[kk, i, 0], P[i, P_GY] - init[kk, i, 1])
             else:
@@ -437,7 +443,7 @@ def reset_kernel(
             S[e, i, S_DDEVMAX] = ddm if ddm > 0.0 else 0.5 * d0
             if S[e, i, S_DDEVMAX] <= 0.0:
                 S[e, i, S_DDEVMAX] = 1e-9
-            S[e, i, S_DGOALMAX] = d0 + P[i, P_V] * T
+            S[e, i, S_DGOALMAX] = d0 + S[e, i, S_V] * T
             S[e, i, A_PATH] = 0.0
             S[e, i, A_MIN_DSEP] = math.inf
             S[e, i, A_MIN_DCPA] = math.inf
@@ -446,12 +452,13 @@ def reset_kernel(
             S[e, i, A_RETURN] = 0.0
             S[e, i, A_T_END] = 0.0
             S[e, i, S_ALAT] = 0.0
-            ST[e, i] = ACTIVE
-            present[i] = True
+            flies = init[kk, i, 4] > 0.5 if wide else True
+            ST[e, i] = ACTIVE if flies else IDLE
+            present[i] = flies
         for i in range(N):
             dmin[i] = math.inf
             for j in range(N):
-                if j != i:
+                if j != i and present[i] and present[j]:
                     dx = S[e, i, S_X] - S[e, j, S_X]
                     dy = S[e, i, S_Y] - S[e, j, S_Y]
                     d = math.sqrt(dx * dx + dy * dy)
@@ -515,7 +522,7 @@ def step_kernel(
                     a = 1.0
                 elif a < -1.0:
                     a = -1.0
-                v = P[i, P_V]
+                v = S[e, i, S_V]
                 a_lat = a * P[i, P_AMAX]
                 S[e, i, S_ALAT] = a_lat
                 if turn_deg:  # the authors': a_lat / V degrees per step
@@ -678,7 +685,7 @@ def pack(scenario: Scenario) -> _Packed:
     P = np.zeros((N, NP))
     team = sc.reward_mode == "shared"
     for i, ac in enumerate(sc.aircraft):
-        P[i, P_V] = ac.speed
+        P[i, P_V] = ac.speed_max  # the speed of a 3-column init (fixed speeds only)
         P[i, P_AMAX] = ac.a_lat_max
         P[i, P_RCOL] = ac.r_collision
         if ac.goal is not None:
@@ -705,8 +712,8 @@ def pack(scenario: Scenario) -> _Packed:
     G[G_NORMALISE] = 1.0 if layout.normalise else 0.0
     G[G_SINCOS] = 1.0 if layout.sincos else 0.0
     G[G_N_INTR] = layout.n_intruders
-    G[G_DIAG] = sc.airspace.diagonal
-    G[G_VMAX] = max(a.speed for a in sc.aircraft)
+    G[G_DIAG] = sc.length_scale
+    G[G_VMAX] = sc.speed_scale
     G[G_DDEVMAX] = r.d_devmax if r.d_devmax is not None else -1.0
     code = sc.authors_code
     for k, on in ((G_AC_TURN, code.turn_rate), (G_AC_EULER, code.euler),
@@ -761,15 +768,19 @@ class Core:
         self._policy_inputs: dict[int, dict[str, np.ndarray]] = {}
 
     def reset(self, init: np.ndarray, idx: np.ndarray | None = None) -> None:
-        """Start encounters ``idx`` (default: all) from ``init`` of shape (len(idx), N, 3)."""
+        """Start encounters ``idx`` (default: all) from ``init`` of shape (len(idx), N, C):
+        C = 3 (x, y, psi) or 5 (x, y, psi, speed, flies), the rows of
+        :meth:`Scenario.sample_encounter`; 5 where the scenario draws speeds."""
         if idx is None:
             idx = np.arange(self.n_encounters, dtype=np.int64)
         idx = np.asarray(idx, dtype=np.int64)
         init = np.asarray(init, dtype=np.float64)
-        if init.shape != (idx.shape[0], self.n_aircraft, 3):
-            raise ValueError(
-                f"init must have shape {(idx.shape[0], self.n_aircraft, 3)}, got {init.shape}"
-            )
+        cols = (5,) if self.scenario.encounter_columns == 5 else (3, 5)
+        if init.ndim != 3 or init.shape[:2] != (idx.shape[0], self.n_aircraft) or (
+            init.shape[2] not in cols
+        ):
+            want = " or ".join(str((idx.shape[0], self.n_aircraft, c)) for c in cols)
+            raise ValueError(f"init must have shape {want}, got {init.shape}")
         reset_kernel(
             self.S,
             self.status,

@@ -3,9 +3,9 @@
 A scenario read from a file, built in Python, changed by overrides (``parallel_env(dt=...)``,
 ``gym.make(..., **kw)``, ``Scenario.with_overrides``) or by a hyperparameter file's
 ``env_kwargs`` is checked against these limits by
-:func:`acas_marl.sim.scenario.check_limits`, so the compiled core only ever sees finite values
-whose products and sums stay finite, a step count that fits, and steps short enough for its
-swept NMAC and goal tests. docs/scenarios.md#limits explains each one.
+:func:`acas_marl.sim.scenario_limits.check_limits`, so the compiled core only ever sees
+finite values whose products and sums stay finite, a step count that fits, and steps short
+enough for its swept NMAC and goal tests. docs/scenarios.md#limits explains each one.
 """
 
 from __future__ import annotations

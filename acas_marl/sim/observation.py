@@ -91,17 +91,21 @@ class ObservationLayout:
 
         The bounds follow from the physics: nobody can be farther than the airspace diagonal
         D plus both aircraft's flight over an episode, |d_dev| cannot exceed V T, and so on.
-        They carry no margin (:meth:`bounds` adds one).
+        They carry no margin (:meth:`bounds` adds one). The normalisers use the scenario's
+        ``speed_scale`` and ``length_scale`` (V_max and D unless the observation fixes them),
+        the bounds the physical extremes.
         """
         sc = scenario
         ac = sc.aircraft[index]
         T = sc.t_episode
-        D = sc.airspace.diagonal
-        v = ac.speed
-        vmax = max(a.speed for a in sc.aircraft)
-        d_sep_max = D + 2.0 * vmax * T
-        d_goalmax = D + v * T if ac.goal is not None else 0.0
-        v_norm = v + vmax
+        D = sc.length_scale
+        v = ac.speed_max
+        vmax_true = max(a.speed_max for a in sc.aircraft)
+        d_sep_true = sc.airspace.diagonal + 2.0 * vmax_true * T
+        d_sep_norm = D + 2.0 * sc.speed_scale * T
+        d_goalmax = sc.airspace.diagonal + v * T if ac.goal is not None else 0.0
+        v_true = v + vmax_true
+        v_scale = ac.speed_min + sc.speed_scale
         n = self.normalise
         out: list[Feature] = [Feature("t", "s", "T_episode", 0.0, 1.0 if n else T)]
 
@@ -116,13 +120,15 @@ class ObservationLayout:
         out.append(Feature("d_dev", "m", "V T_episode", -1.0 if n else -v * T, 1.0 if n else v * T))
         out.append(Feature("d_goal", "m", "d_goal(0) + V T_episode", 0.0, 1.0 if n else d_goalmax))
         angle("phi_goal")
-        c = d_sep_max / D if n else d_sep_max
+        # the padding of a missing intruder is (1, 1, 1) normalised, (d_sep_norm, d_sep_norm,
+        # V + V_max) raw, which a fixed scale can put beyond the physical extremes
+        c = max(1.0, d_sep_true / D) if n else max(d_sep_true, d_sep_norm)
+        s_hi = max(1.0, d_sep_true / d_sep_norm) if n else max(d_sep_true, d_sep_norm)
+        v_hi = max(1.0, v_true / v_scale) if n else max(v_true, v + sc.speed_scale)
         for m in range(self.n_intruders):
-            out.append(Feature(f"d_sep_{m}", "m", "D + 2 V_max T_episode", 0.0,
-                               1.0 if n else d_sep_max))
+            out.append(Feature(f"d_sep_{m}", "m", "D + 2 V_max T_episode", 0.0, s_hi))
             out.append(Feature(f"d_cpa_{m}", "m", "D", -c, c))
-            out.append(Feature(f"v_closing_{m}", "m/s", "V + V_max", -1.0 if n else -v_norm,
-                               1.0 if n else v_norm))
+            out.append(Feature(f"v_closing_{m}", "m/s", "V + V_max", -v_hi, v_hi))
         return tuple(out)
 
     def bounds(self, scenario: Scenario, index: int) -> tuple[np.ndarray, np.ndarray]:

@@ -93,7 +93,7 @@ class FlyToGoal(Policy):
     def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
         assert self.aircraft is not None, "FlyToGoal.act called before bind()"
         err = (np.asarray(info["phi_goal"]) - np.asarray(info["psi"]) + 180.0) % 360.0 - 180.0
-        a_lat = self.aircraft.speed * np.radians(err) / max(self.tau, self.dt)
+        a_lat = self.aircraft.speed_max * np.radians(err) / max(self.tau, self.dt)
         return np.clip(a_lat / self.aircraft.a_lat_max, -1.0, 1.0)
 
 

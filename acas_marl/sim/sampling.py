@@ -49,6 +49,8 @@ class _Program:
     """The start specification of a scenario as arrays (see :func:`_sample_kernel`)."""
 
     def __init__(self, sc: Scenario) -> None:
+        if sc.encounter_columns != 3:  # a traffic count or a drawn speed: the specification
+            raise _UnsupportedError
         for ac in sc.aircraft:  # drawn values the kernel does not know (e.g. a speed range)
             if not all(isinstance(getattr(ac, f), float | int) for f in ("speed", "r_collision")):
                 raise _UnsupportedError
@@ -193,7 +195,9 @@ def compiled(scenario: Scenario) -> bool:
 
 
 def sample_encounters(scenario: Scenario, seeds: np.ndarray | Sequence[int]) -> np.ndarray:
-    """Initial states of the encounters reset with ``seeds``: shape (len(seeds), N, 3).
+    """Initial states of the encounters reset with ``seeds``: shape (len(seeds), N, C), C the
+    scenario's ``encounter_columns`` (3, or 5 where a speed is drawn or the traffic count
+    varies: those scenarios are drawn by the specification, one seed at a time).
 
     Row k equals ``scenario.sample_encounter(gymnasium.utils.seeding.np_random(seeds[k])[0])``.
 
@@ -203,7 +207,7 @@ def sample_encounters(scenario: Scenario, seeds: np.ndarray | Sequence[int]) -> 
     """
     seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
     N = len(scenario.aircraft)
-    out = np.empty((seeds.shape[0], N, 3))
+    out = np.empty((seeds.shape[0], N, scenario.encounter_columns))
     try:
         prog = _Program(scenario)
     except _UnsupportedError:

@@ -2,7 +2,8 @@
 
 A :class:`Scenario` is a frozen, typed description of an experiment. It holds no state and no
 random generator: :meth:`Scenario.sample_encounter` draws one encounter from the generator it is
-handed, so an encounter is a pure function of (scenario, seed).
+handed, so an encounter is a pure function of (scenario, seed). Its parts (values, starts,
+aircraft, ...) are defined in :mod:`acas_marl.sim.scenario_parts` and exported from here.
 
 Units are SI throughout (metres, seconds, m/s, m/s^2); angles are degrees counter-clockwise from
 +x (East), x East and y North (docs/model.md#reading-the-paper). The built-in
@@ -15,169 +16,42 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Literal, NoReturn, get_args
+from typing import Any, NoReturn
 
 import numpy as np
 
 from acas_marl.errors import ScenarioError
 from acas_marl.sim import limits as lim
 from acas_marl.sim.authors_code import AuthorsCode
-from acas_marl.sim.limits import Fail, check_flag, check_number, check_type, is_int, show
+from acas_marl.sim.limits import is_int, show
 from acas_marl.sim.physics import norm
+from acas_marl.sim.scenario_limits import check_limits
+from acas_marl.sim.scenario_parts import (
+    G0,
+    AircraftSpec,
+    Airspace,
+    Goal,
+    HeadingEncoding,
+    ObservationParams,
+    RelativeStart,
+    RewardMode,
+    RewardParams,
+    StartChoice,
+    StartOption,
+    StartState,
+    TrafficCount,
+    Uniform,
+    Value,
+    _draw,
+    value_range,
+)
 
-#: Standard gravity (m/s^2), used to express the paper's 4 g lateral-acceleration limit.
-G0 = lim.G0
-
-HeadingEncoding = Literal["paper", "sincos"]
-RewardMode = Literal["independent", "shared"]
-
-@dataclass(frozen=True)
-class Uniform:
-    """A value drawn uniformly from ``[low, high]``."""
-
-    low: float
-    high: float
-
-    def sample(self, rng: np.random.Generator) -> float:
-        return float(rng.uniform(self.low, self.high))
-
-
-Value = float | Uniform
-
-
-def _draw(value: Value, rng: np.random.Generator) -> float:
-    return value.sample(rng) if isinstance(value, Uniform) else float(value)
-
-
-@dataclass(frozen=True)
-class StartState:
-    """An aircraft's initial position (m) and heading (deg), each fixed or a distribution.
-
-    With ``psi_relative_to_goal`` the heading is an offset from the bearing of the aircraft's
-    goal seen from its start position (the paper's ownship: ``psi = phi_goal + U(-3, 3)``).
-    """
-
-    x: Value
-    y: Value
-    psi: Value
-    psi_relative_to_goal: bool = False
-
-
-@dataclass(frozen=True)
-class RelativeStart:
-    """A start placed by the encounter it makes with an earlier aircraft, ``reference``.
-
-    The reference aircraft's nominal track is the straight line from its drawn start along its
-    drawn heading. This aircraft flies heading ``psi_ref + approach_angle`` (180 deg: head-on,
-    90 deg: crossing from the reference's right to its left, 0 deg: same heading) and starts where
-    the straight-line motion of both brings it to its closest point of approach with the
-    reference after ``t_cpa`` seconds, at the signed miss distance ``d_cpa`` (m; the sign of
-    eq. 14 as computed by :func:`acas_marl.sim.physics.relative_geometry` from the reference's side:
-    positive when this aircraft passes on the left of the reference's relative track).
-
-    A draw that puts the aircraft outside the airspace, or within the sum of the collision
-    radii of an aircraft placed before it, is redrawn (``t_cpa``, ``d_cpa``, ``approach_angle``
-    again, up to ``MAX_TRIES`` times), so the encounters are those of the ranges that fit.
-    """
-
-    reference: str
-    t_cpa: Value
-    d_cpa: Value
-    approach_angle: Value
-
-    #: Draws of one relative start before :meth:`Scenario.sample_encounter` gives up.
-    MAX_TRIES = 1000
-
-
-StartOption = StartState | RelativeStart
-
-
-@dataclass(frozen=True)
-class StartChoice:
-    """One of several start states, chosen with ``weights`` (equal when omitted)."""
-
-    options: tuple[StartOption, ...]
-    weights: tuple[float, ...] | None = None
-
-
-@dataclass(frozen=True)
-class Goal:
-    """A waypoint: reached when the aircraft is closer than ``radius`` (m) to ``(x, y)``."""
-
-    x: float
-    y: float
-    radius: float = 28.8
-
-
-@dataclass(frozen=True)
-class AircraftSpec:
-    """One aircraft.
-
-    Attributes:
-        name: agent id in the PettingZoo env (``ownship``, ``traffic_0``, ...).
-        control: ``"learn"`` for an aircraft a learner controls, else a scripted policy given
-            by short name (``straight``, ``fly_to_goal``) or import path ``module:Class``.
-        speed: constant airspeed V (m/s).
-        a_lat_max: lateral-acceleration limit (m/s^2); the action in [-1, 1] scales to it.
-        r_collision: collision radius (m); two aircraft collide when closer than the sum.
-        start: start state, a start relative to an earlier aircraft's track, or a choice
-            among them.
-        goal: waypoint, or ``None`` for an aircraft that only flies (the paper's traffic).
-    """
-
-    name: str
-    control: str
-    start: StartState | RelativeStart | StartChoice
-    speed: float = 40.0
-    a_lat_max: float = 4.0 * G0
-    r_collision: float = 9.6
-    goal: Goal | None = None
-
-
-@dataclass(frozen=True)
-class RewardParams:
-    """Eqs. 23-30, as intended (docs/model.md#reading-the-paper). Exponents: eqs. 27-30."""
-
-    r_goal: float = 1000.0
-    r_collision: float = -1000.0
-    d_safe_factor: float = 4.0
-    k_phi_goal: float = 4.0
-    k_d_cpa: float = 4.0
-    k_d_dev: float = 0.5
-    k_d_goal: float = 4.0
-    #: D_devmax in metres; ``None`` means d_goal(0) / 2 of each episode (the paper).
-    d_devmax: float | None = None
-    time_discount: bool = True
-
-
-@dataclass(frozen=True)
-class ObservationParams:
-    """What an aircraft observes (eq. 21 and its extensions).
-
-    Attributes:
-        normalise: scale features as the authors did (see the env docstring); raw SI otherwise.
-        heading_encoding: ``"paper"`` (psi/360 and phi_goal/360, which jump at 0/360 deg) or
-            ``"sincos"`` (sin and cos of both angles: continuous).
-        n_intruders: K, the number of intruder triples (d_sep, d_cpa, v_closing) observed,
-            ordered by threat and padded.
-    """
-
-    normalise: bool = True
-    heading_encoding: HeadingEncoding = "paper"
-    n_intruders: int = 1
-
-
-@dataclass(frozen=True)
-class Airspace:
-    """The rectangle ``[0, width] x [0, height]`` (m). Aircraft may leave it; starts and goals
-    must lie inside it."""
-
-    width: float = 320.0
-    height: float = 200.0
-
-    @property
-    def diagonal(self) -> float:
-        return math.hypot(self.width, self.height)
+__all__ = [
+    "BUILTIN", "G0", "AircraftSpec", "Airspace", "Goal", "HeadingEncoding", "ObservationParams",
+    "RelativeStart", "RewardMode", "RewardParams", "Scenario", "StartChoice", "StartOption",
+    "StartState", "TrafficCount", "Uniform", "UnknownOverrideError", "Value", "check_limits",
+    "paper", "value_range",
+]
 
 
 @dataclass(frozen=True)
@@ -194,6 +68,26 @@ class Scenario:
     reward_mode: RewardMode = "independent"
     description: str = ""
     authors_code: AuthorsCode = field(default_factory=AuthorsCode)  # docs/scenarios.md
+    traffic_count: TrafficCount | None = None
+
+    @property
+    def speed_scale(self) -> float:
+        """V_max of the observation normalisers (``observation.speed_scale`` or the fastest)."""
+        v = self.observation.speed_scale
+        return float(v) if v is not None else max(a.speed_max for a in self.aircraft)
+
+    @property
+    def length_scale(self) -> float:
+        """D of the observation normalisers (``observation.length_scale`` or the diagonal)."""
+        d = self.observation.length_scale
+        return float(d) if d is not None else self.airspace.diagonal
+
+    @property
+    def encounter_columns(self) -> int:
+        """Columns of :meth:`sample_encounter`'s rows: 3 (x, y, psi) when every speed is fixed
+        and every aircraft flies, else 5 (x, y, psi, speed, flies)."""
+        drawn = any(isinstance(a.speed, Uniform) for a in self.aircraft)
+        return 5 if drawn or self.traffic_count is not None else 3
 
     @property
     def agents(self) -> tuple[str, ...]:
@@ -273,18 +167,36 @@ class Scenario:
         return sc
 
     def sample_encounter(self, rng: np.random.Generator) -> np.ndarray:
-        """Draw initial states, shape ``(n_aircraft, 3)``: x (m), y (m), psi (deg in [0, 360)).
+        """Draw initial states, shape ``(n_aircraft, encounter_columns)``: x (m), y (m), psi
+        (deg in [0, 360)), and where speeds are drawn or the traffic count varies
+        (:attr:`encounter_columns` 5) the speed (m/s) and 1.0 for an aircraft that flies, 0.0
+        for one that sits the encounter out.
 
-        Draw order is fixed: aircraft in order; for each, the choice index (if a choice), then
-        x, y, psi (fixed values draw nothing), or for a :class:`RelativeStart` t_cpa, d_cpa,
-        approach_angle (repeated while a draw is rejected). Changing it changes every encounter,
-        so it is part of the environment's version.
+        Draw order is fixed: the traffic count (if ``traffic_count``); then aircraft in order;
+        for each, the choice index (if a choice), then its speed (if drawn), x, y, psi (fixed
+        values draw nothing), or for a :class:`RelativeStart` its speed (if drawn), t_cpa,
+        d_cpa, approach_angle (repeated while a draw is rejected, so a drawn speed is part of
+        the geometry that must fit). Changing it changes every encounter, so it is part
+        of the environment's version. Aircraft that sit out are drawn too, so the others'
+        draws do not depend on which fly.
 
         Raises:
             ValueError: a :class:`RelativeStart` found no acceptable start in
                 ``RelativeStart.MAX_TRIES`` draws, or names an aircraft that is not before it.
         """
-        out = np.empty((len(self.aircraft), 3))
+        n_cols = self.encounter_columns
+        out = np.empty((len(self.aircraft), n_cols))
+        flies = np.ones(len(self.aircraft))
+        tc = self.traffic_count
+        if tc is not None:
+            if tc.weights is None:
+                n_fly = tc.counts[int(rng.integers(len(tc.counts)))]
+            else:
+                w = np.asarray(tc.weights, dtype=float)
+                n_fly = tc.counts[int(rng.choice(len(tc.counts), p=w / w.sum()))]
+            others = [i for i, a in enumerate(self.aircraft) if a.control != "learn"]
+            flies[others[n_fly:]] = 0.0
+        speeds = np.empty(len(self.aircraft))
         for i, ac in enumerate(self.aircraft):
             start = ac.start
             if isinstance(start, StartChoice):
@@ -296,21 +208,33 @@ class Scenario:
                     k = int(rng.choice(n, p=w / w.sum()))
                 start = start.options[k]
             if isinstance(start, RelativeStart):
-                out[i] = self._relative_start(i, start, out, rng)
-                continue
-            x = _draw(start.x, rng)
-            y = _draw(start.y, rng)
-            psi = _draw(start.psi, rng)
-            if start.psi_relative_to_goal:
-                if ac.goal is None:
-                    raise ValueError(f"aircraft {ac.name!r}: psi_relative_to_goal needs a goal")
-                psi += math.degrees(math.atan2(ac.goal.y - y, ac.goal.x - x))
-            out[i] = (x, y, psi % 360.0)
+                x, y, psi, speeds[i] = self._relative_start(i, start, out, speeds, rng)
+            else:
+                speeds[i] = _draw(ac.speed, rng)
+                x, y, psi = self._start_state(ac, start, rng)
+            out[i, :3] = (x, y, psi)
+            if n_cols == 5:
+                out[i, 3] = speeds[i]
+                out[i, 4] = flies[i]
         return out
 
-    def _relative_start(
-        self, i: int, start: RelativeStart, placed: np.ndarray, rng: np.random.Generator
+    @staticmethod
+    def _start_state(
+        ac: AircraftSpec, start: StartState, rng: np.random.Generator
     ) -> tuple[float, float, float]:
+        x = _draw(start.x, rng)
+        y = _draw(start.y, rng)
+        psi = _draw(start.psi, rng)
+        if start.psi_relative_to_goal:
+            if ac.goal is None:
+                raise ValueError(f"aircraft {ac.name!r}: psi_relative_to_goal needs a goal")
+            psi += math.degrees(math.atan2(ac.goal.y - y, ac.goal.x - x))
+        return x, y, psi % 360.0
+
+    def _relative_start(
+        self, i: int, start: RelativeStart, placed: np.ndarray, speeds: np.ndarray,
+        rng: np.random.Generator,
+    ) -> tuple[float, float, float, float]:
         ac = self.aircraft[i]
         j = self.index(start.reference)
         if j >= i:
@@ -318,15 +242,16 @@ class Scenario:
                 f"aircraft {ac.name!r}: relative_to {start.reference!r} must name an aircraft "
                 "listed before it"
             )
-        xr, yr, psir = (float(v) for v in placed[j])
-        vr = self.aircraft[j].speed
+        xr, yr, psir = (float(v) for v in placed[j, :3])
+        vr = float(speeds[j])
         vrx, vry = vr * math.cos(math.radians(psir)), vr * math.sin(math.radians(psir))
         w, h = self.airspace.width, self.airspace.height
         for _ in range(RelativeStart.MAX_TRIES):
+            v = _draw(ac.speed, rng)
             t_cpa = _draw(start.t_cpa, rng)
             d_cpa = _draw(start.d_cpa, rng)
             psi = (psir + _draw(start.approach_angle, rng)) % 360.0
-            vx, vy = ac.speed * math.cos(math.radians(psi)), ac.speed * math.sin(math.radians(psi))
+            vx, vy = v * math.cos(math.radians(psi)), v * math.sin(math.radians(psi))
             ux, uy = vrx - vx, vry - vy  # reference's velocity relative to this aircraft
             v_rel = norm(ux, uy)
             if v_rel < 1e-9:
@@ -343,7 +268,7 @@ class Scenario:
                 for k in range(i)
             ):
                 continue
-            return x, y, psi
+            return x, y, psi, v
         raise ValueError(
             f"aircraft {ac.name!r}: no start relative to {start.reference!r} inside the airspace "
             f"and clear of the other aircraft in {RelativeStart.MAX_TRIES} draws; widen or move "
@@ -353,122 +278,6 @@ class Scenario:
 
 class UnknownOverrideError(ScenarioError, TypeError):
     """An override that names no scenario field (a ``TypeError`` too, like a bad keyword)."""
-
-
-# --- the limit checks (the limits: acas_marl.sim.limits) -----------------------------------
-def _value(
-    fail: Fail, path: str, v: Any, unit: str, bound: float, low: float | None = None
-) -> None:
-    """A number or a :class:`Uniform` within ``[low, bound]`` (``low`` default ``-bound``)."""
-    lo = -bound if low is None else low
-    if isinstance(v, Uniform):
-        check_number(fail, f"{path}.uniform[0]", v.low, unit, lo, bound)
-        check_number(fail, f"{path}.uniform[1]", v.high, unit, lo, bound)
-        if v.low > v.high:
-            fail(f"{path}.uniform",
-                 f"expected [low, high] with low <= high, found [{v.low!r}, {v.high!r}]")
-    else:
-        check_number(fail, path, v, unit, lo, bound)
-
-
-def _start(fail: Fail, path: str, start: Any, nested: bool = False) -> None:
-    if isinstance(start, StartChoice) and not nested:
-        opts, w = start.options, start.weights
-        if not isinstance(opts, tuple) or not 1 <= len(opts) <= lim.MAX_CHOICES:
-            fail(f"{path}.choice", f"expected a tuple of 1 to {lim.MAX_CHOICES} start states, "
-                 f"found {show(opts)}")
-        for k, o in enumerate(opts):
-            _start(fail, f"{path}.choice[{k}]", o, nested=True)
-        if w is not None:
-            if not isinstance(w, tuple) or len(w) != len(opts):
-                n = len(w) if isinstance(w, tuple) else show(w)
-                fail(f"{path}.weights", f"expected {len(opts)} weights (one per choice), found {n}")
-            for k, x in enumerate(w):
-                check_number(fail, f"{path}.weights[{k}]", x, "", 0.0, 1e300,
-                             "weights are normalised by their sum, which must stay finite")
-            if not math.fsum(w) > 0:
-                fail(f"{path}.weights",
-                     f"expected weights >= 0 with a positive sum, found {list(w)}")
-    elif isinstance(start, StartChoice):
-        fail(path, "expected a start state, found a nested choice")
-    elif isinstance(start, RelativeStart):
-        check_type(fail, f"{path}.relative_to", start.reference, str, "an aircraft name")
-        _value(fail, f"{path}.t_cpa", start.t_cpa, "s", lim.T_CPA_MAX, low=0.0)
-        _value(fail, f"{path}.d_cpa", start.d_cpa, "m", lim.LENGTH_MAX)
-        _value(fail, f"{path}.approach_angle", start.approach_angle, "deg", lim.ANGLE_MAX)
-    elif isinstance(start, StartState):
-        _value(fail, f"{path}.x", start.x, "m", math.inf)
-        _value(fail, f"{path}.y", start.y, "m", math.inf)
-        _value(fail, f"{path}.psi", start.psi, "deg", lim.ANGLE_MAX)
-        check_flag(fail, f"{path}.psi_relative_to_goal", start.psi_relative_to_goal)
-    else:
-        fail(path, f"expected a start state, a choice or a relative start, found {show(start)}")
-
-
-def check_limits(sc: Scenario, fail: Fail) -> None:
-    """Check the type and the limits (:mod:`acas_marl.sim.limits`) of every field of ``sc``;
-    call ``fail(key_path, message)``, which raises, on the first problem.
-
-    :func:`acas_marl.sim.scenario_validate.validate_scenario` runs these first, then the checks
-    across fields (starts and goals inside the airspace, separation, controls).
-    """
-    check_type(fail, "name", sc.name, str, "a string")
-    if not sc.name.strip():
-        fail("name", "expected a non-empty string, found ''")
-    check_type(fail, "description", sc.description, str, "a string")
-    check_type(fail, "airspace", sc.airspace, Airspace, "an airspace")
-    for key in ("width", "height"):
-        check_number(fail, f"airspace.{key}", getattr(sc.airspace, key), "m", lim.AIRSPACE_MIN,
-                     lim.LENGTH_MAX, positive=True)
-    dt, t = sc.dt, sc.t_episode
-    lim.check_steps(fail, dt, t)
-    check_type(fail, "reward", sc.reward, RewardParams, "reward parameters")
-    lim.check_reward(fail, sc.reward)
-    o = sc.observation
-    check_type(fail, "observation", o, ObservationParams, "observation parameters")
-    check_flag(fail, "observation.normalise", o.normalise)
-    encodings = get_args(HeadingEncoding)
-    if o.heading_encoding not in encodings:
-        fail("observation.heading_encoding",
-             f"expected one of {', '.join(encodings)}, found {show(o.heading_encoding)}")
-    k = o.n_intruders
-    if not is_int(k) or k < 1:
-        fail("observation.n_intruders",
-             f"expected an integer >= 1 (intruders observed), found {show(k)}")
-    check_number(fail, "observation.n_intruders", k, high=lim.MAX_INTRUDERS)
-    if sc.reward_mode not in get_args(RewardMode):
-        fail("reward_mode", f"expected one of {', '.join(get_args(RewardMode))}, found "
-             f"{show(sc.reward_mode)}")
-    if not isinstance(sc.aircraft, tuple) or not 1 <= len(sc.aircraft) <= lim.MAX_AIRCRAFT:
-        fail("aircraft", f"expected a tuple of 1 to {lim.MAX_AIRCRAFT} aircraft, found "
-             f"{show(sc.aircraft)}")
-    for i, ac in enumerate(sc.aircraft):
-        p = f"aircraft[{i}]"
-        check_type(fail, p, ac, AircraftSpec, "an aircraft")
-        check_type(fail, f"{p}.name", ac.name, str, "a string")
-        check_type(fail, f"{p}.control", ac.control, str, "a string")
-        check_number(fail, f"{p}.speed", ac.speed, "m/s", lim.SPEED_MIN, lim.SPEED_MAX,
-                     "1000 m/s is about Mach 3", positive=True)
-        check_number(fail, f"{p}.a_lat_max", ac.a_lat_max, "m/s^2", high=lim.A_LAT_MAX,
-                     why="100 g", positive=True)
-        check_number(fail, f"{p}.r_collision", ac.r_collision, "m", high=lim.LENGTH_MAX,
-                     positive=True)
-        radius = ac.r_collision
-        if ac.goal is not None:
-            g = ac.goal
-            check_type(fail, f"{p}.goal", g, Goal, "a goal or null")
-            check_number(fail, f"{p}.goal.radius", g.radius, "m", high=lim.LENGTH_MAX,
-                         positive=True)
-            check_number(fail, f"{p}.goal.x", g.x, "m")
-            check_number(fail, f"{p}.goal.y", g.y, "m")
-            radius = min(radius, g.radius)
-        _start(fail, f"{p}.start", ac.start)
-        limit = lim.max_dt(ac.speed, ac.a_lat_max, radius)
-        if dt > limit:
-            fail("dt", f"expected at most {limit:.3g} s for {p} {ac.name!r}, found {dt!r}: a "
-                 f"full-rate turn ({ac.a_lat_max:g} m/s^2 at {ac.speed:g} m/s) would bend its "
-                 f"path more than {lim.SAGITTA_FRACTION:g} of its radius ({radius:g} m) from "
-                 "the straight step along which NMAC and goal are tested")
 
 
 def paper() -> Scenario:

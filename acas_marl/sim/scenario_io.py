@@ -252,7 +252,7 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
             {
                 "name": ac.name,
                 "control": ac.control,
-                "speed": float(ac.speed),
+                "speed": _dump_value(ac.speed),
                 "a_lat_max": float(ac.a_lat_max),
                 "r_collision": float(ac.r_collision),
                 "start": _dump_start(ac.start),
@@ -286,12 +286,26 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
             "normalise": bool(sc.observation.normalise),
             "heading_encoding": sc.observation.heading_encoding,
             "n_intruders": int(sc.observation.n_intruders),
+            "speed_scale": _optional(sc.observation.speed_scale),
+            "length_scale": _optional(sc.observation.length_scale),
         },
         "reward_mode": sc.reward_mode,
+        "traffic_count": None
+        if sc.traffic_count is None
+        else {
+            "counts": [int(n) for n in sc.traffic_count.counts],
+            "weights": None
+            if sc.traffic_count.weights is None
+            else [float(w) for w in sc.traffic_count.weights],
+        },
     }
     if sc.authors_code.any:  # written only when set, so other scenarios' files are unchanged
         out["authors_code"] = authors_code_dict(sc.authors_code)
     return out
+
+
+def _optional(v: float | None) -> float | None:
+    return None if v is None else float(v)
 
 
 def dump_scenario(sc: Scenario) -> str:

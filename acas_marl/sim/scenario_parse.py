@@ -31,6 +31,7 @@ from acas_marl.sim.scenario import (
     Scenario,
     StartChoice,
     StartState,
+    TrafficCount,
     Uniform,
     Value,
 )
@@ -53,7 +54,9 @@ TOP_KEYS = (
     "observation",
     "reward_mode",
     "authors_code",
+    "traffic_count",
 )
+TRAFFIC_COUNT_KEYS = ("counts", "weights")
 AIRCRAFT_KEYS = (
     "name",
     "control",
@@ -301,6 +304,8 @@ class Parser:
             kwargs["authors_code"] = AuthorsCode(
                 **{k: self.boolean(v, f"authors_code.{k}") for k, v in a.items()}
             )
+        if m.get("traffic_count") is not None:
+            kwargs["traffic_count"] = self.traffic_count(m["traffic_count"])
         items = self.sequence(m["aircraft"], "aircraft", "a list of aircraft")
         if not items:
             self.fail("aircraft", "expected a list of at least one aircraft, found an empty list")
@@ -320,6 +325,19 @@ class Parser:
                 kwargs[key] = self.number(v, path)
         return RewardParams(**kwargs)
 
+    def traffic_count(self, data: Any) -> TrafficCount:
+        path = "traffic_count"
+        m = self.mapping(data, path, TRAFFIC_COUNT_KEYS, ("counts",), "a mapping or null")
+        c = self.sequence(m["counts"], f"{path}.counts", "a list of integers")
+        if not c:
+            self.fail(f"{path}.counts", "expected at least one count, found an empty list")
+        counts = tuple(self.integer(v, f"{path}.counts[{i}]") for i, v in enumerate(c))
+        weights = None
+        if m.get("weights") is not None:
+            w = self.sequence(m["weights"], f"{path}.weights", "a list of numbers")
+            weights = tuple(self.number(v, f"{path}.weights[{i}]") for i, v in enumerate(w))
+        return TrafficCount(counts=counts, weights=weights)
+
     def observation(self, data: Any) -> ObservationParams:
         m = self.mapping(data, "observation", OBSERVATION_KEYS)
         kwargs: dict[str, Any] = {}
@@ -331,6 +349,9 @@ class Parser:
             )
         if "n_intruders" in m:
             kwargs["n_intruders"] = self.integer(m["n_intruders"], "observation.n_intruders")
+        for key, unit in (("speed_scale", "m/s, or null"), ("length_scale", "m, or null")):
+            if m.get(key) is not None:
+                kwargs[key] = self.number(m[key], f"observation.{key}", unit)
         return ObservationParams(**kwargs)
 
     def aircraft(self, data: Any, path: str) -> AircraftSpec:
@@ -341,7 +362,7 @@ class Parser:
             "start": self.start(m["start"], f"{path}.start"),
         }
         if "speed" in m:
-            kwargs["speed"] = self.number(m["speed"], f"{path}.speed", "m/s")
+            kwargs["speed"] = self.value(m["speed"], f"{path}.speed", "m/s")
         if "a_lat_max" in m and "a_lat_max_g" in m:
             self.fail(
                 f"{path}.a_lat_max_g",

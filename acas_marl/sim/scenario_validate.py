@@ -3,7 +3,7 @@
 :func:`validate_scenario` is the one validation every scenario goes through, whether it was
 read from a file (with the file and line in each message), built in Python, or changed by
 overrides (:func:`acas_marl.sim.scenario_io.resolve_scenario`); it starts with the limits of
-:func:`acas_marl.sim.scenario.check_limits`, which ``Scenario.with_overrides`` applies too.
+:func:`acas_marl.sim.scenario_limits.check_limits`, which ``Scenario.with_overrides`` applies too.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from acas_marl.sim.scenario import (
     StartState,
     Uniform,
     Value,
-    check_limits,
 )
+from acas_marl.sim.scenario_limits import check_limits
 from acas_marl.sim.scenario_parse import Context, suggest
 
 
@@ -68,7 +68,7 @@ def validate_scenario(
 ) -> Scenario:
     """Check a scenario's values; return it unchanged, or raise :class:`ScenarioError`.
 
-    First the type and limits of every field (:func:`acas_marl.sim.scenario.check_limits`,
+    First the type and limits of every field (:func:`acas_marl.sim.scenario_limits.check_limits`,
     docs/scenarios.md#limits), then what involves several fields: ranges with low <= high;
     goals and whole start ranges inside the airspace; start regions that cannot put two
     aircraft within the sum of their collision radii; unique names; controls that name

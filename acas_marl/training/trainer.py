@@ -40,6 +40,7 @@ from acas_marl.run_record import (
     write_json_atomic,
 )
 from acas_marl.seeding import TRAIN_SEED_LIMIT
+from acas_marl.sim.limits import show
 from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import apply_env_kwargs, resolve_scenario
 from acas_marl.training.checkpoint import load_checkpoint
@@ -99,7 +100,10 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     if timeout not in TIMEOUT_MODES:
         raise UserError(f"{where}: timeout must be one of {list(TIMEOUT_MODES)}, "
                         f"got {timeout!r}")
-    scenario_name = args.scenario if args.scenario is not None else "paper"
+    scenario_name = args.scenario if args.scenario is not None else hp.get("scenario", "paper")
+    if not isinstance(scenario_name, str) or not scenario_name:
+        raise UserError(f"{where}: scenario must be a scenario name or YAML path, "
+                        f"got {show(scenario_name)}")
     try:
         sc = resolve_scenario(scenario_name)
     except UserError:

@@ -330,7 +330,7 @@ def plot_reward_components(scenario: Any, path: Path, dpi: int) -> Path:
     else:
         d0 = scenario.airspace.diagonal
     d_devmax = r.d_devmax if r.d_devmax is not None else 0.5 * d0
-    d_goalmax = d0 + ac.speed * scenario.t_episode
+    d_goalmax = d0 + ac.speed_max * scenario.t_episode
     fig, axes = _figure(2, 2, size=(10.0, 7.0))
     dphi = np.linspace(0.0, 180.0, 361)
     axes[0, 0].plot(dphi, [r_phi_goal(x, r.k_phi_goal) for x in dphi])

@@ -58,7 +58,7 @@ class Avoider(FlyToGoal):
         super().bind(aircraft, scenario)
         self.scenario = scenario
         self.index = scenario.index(aircraft.name)
-        self.speeds = np.array([ac.speed for ac in scenario.aircraft], dtype=np.float64)
+        self.speeds = np.array([ac.speed_fixed for ac in scenario.aircraft], dtype=np.float64)
         self.a_lat_max = np.array([ac.a_lat_max for ac in scenario.aircraft], dtype=np.float64)
         self.r_collision = np.array(
             [ac.r_collision for ac in scenario.aircraft], dtype=np.float64

@@ -103,7 +103,7 @@ def pair_params(scenario: Scenario, own: int, other: int,
     """The model of aircraft ``own`` against aircraft ``other`` of ``scenario``: their speeds,
     limits and NMAC radius, the other settings from ``overrides`` or the defaults."""
     a, b = scenario.aircraft[own], scenario.aircraft[other]
-    return MDPParams(v_own=a.speed, v_int=b.speed, a_max_own=a.a_lat_max,
+    return MDPParams(v_own=a.speed_fixed, v_int=b.speed_fixed, a_max_own=a.a_lat_max,
                      a_max_int=b.a_lat_max, r_nmac=a.r_collision + b.r_collision,
                      **dict(overrides or {}))
 
@@ -200,7 +200,7 @@ class MDP(Avoider):
         out = np.empty(B)
         adv = np.empty(B, dtype=np.int64)
         mdp_kernel(x, y, psi, phi, t, slot, tx, ty, tpsi, tst, self.index,
-                   self.aircraft.speed, self.aircraft.a_lat_max, self.tau_eff, self._C,
+                   self.aircraft.speed_fixed, self.aircraft.a_lat_max, self.tau_eff, self._C,
                    self.table_of, self._r_grid, self._k, self._fractions, self._prev, out, adv)
         return out, adv
 
