@@ -7,7 +7,9 @@
 #     overtaken) geometries; traffic_0 also the paper's two corners;
 #   - the ownship starts on the West edge as in the paper (so intruders come from ahead and the
 #     sides) or further East (so a faster intruder can come from behind).
-# The airspace, goal, time and reward are the paper's. The observation is fixed for every
+# The airspace, goal, time and reward are the paper's, except that a timeout costs as much as a
+# collision (reward.r_timeout; without it PPO learned to flee every encounter and never reach
+# the goal: 0 goals in 1,000 evaluation episodes after 10^6 steps). The observation is fixed for every
 # scenario the policy flies: sin/cos headings, K = 3 intruders (padded when fewer fly), and
 # normalisers fixed to V_max = 60 m/s and D = 377.36 m (the paper airspace's diagonal), so the
 # features mean the same in the shipped scenarios, whose fastest aircraft flies 40 m/s.
@@ -61,6 +63,8 @@ aircraft:
       t_cpa: {uniform: [1.0, 6.0]}
       d_cpa: {uniform: [-40.0, 40.0]}
       approach_angle: {uniform: [-180.0, 180.0]}
+reward:
+  r_timeout: -1000.0   # running out of time costs as much as a collision: fleeing is no refuge
 observation:
   heading_encoding: sincos
   n_intruders: 3

@@ -81,8 +81,9 @@ NP = 8
     G_AC_CLOCK,
     G_AC_ARCTAN,
     G_AC_LOOK,
-) = range(25)
-NG = 25
+    G_R_TIMEOUT,
+) = range(26)
+NG = 26
 
 # --- outputs O[e, i, :]: raw SI values, the source of infos and metrics ------------------------
 (
@@ -632,6 +633,8 @@ def step_kernel(
                     r_term = G[G_R_GOAL]
                 elif flags[i] == COLLISION:
                     r_term = G[G_R_COL]
+                elif flags[i] == TIMEOUT:
+                    r_term = G[G_R_TIMEOUT]
             O[e, i, O_R_TERM] = r_term
             O[e, i, O_REWARD] = O[e, i, O_D_T] * O[e, i, O_R_STEP] + r_term
             S[e, i, A_MIN_DSEP] = min(S[e, i, A_MIN_DSEP], dmin[i])
@@ -721,6 +724,7 @@ def pack(scenario: Scenario) -> _Packed:
                   (G_AC_CLOCK, code.step_counter), (G_AC_ARCTAN, code.d_cpa_arctan),
                   (G_AC_LOOK, code.v_closing_lookahead)):
         G[k] = 1.0 if on else 0.0
+    G[G_R_TIMEOUT] = r.r_timeout
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(G))):
         raise ScenarioError(
             f"scenario {sc.name!r}: a parameter is not finite; expected finite numbers "

@@ -149,7 +149,7 @@ def check_steps(fail: Fail, dt: Any, t_episode: Any) -> None:
 def check_reward(fail: Fail, r: Any) -> None:
     """The reward parameters (a ``RewardParams``): finite terminal rewards within
     ``REWARD_MAX``, exponents in [0, EXPONENT_MAX], D_safe factor and D_devmax positive."""
-    for key in ("r_goal", "r_collision"):
+    for key in ("r_goal", "r_collision", "r_timeout"):
         check_number(fail, f"reward.{key}", getattr(r, key), "", -REWARD_MAX, REWARD_MAX)
     check_number(fail, "reward.d_safe_factor", r.d_safe_factor, "times r_collision",
                  high=D_SAFE_FACTOR_MAX, positive=True)

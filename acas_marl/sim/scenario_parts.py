@@ -173,6 +173,8 @@ class RewardParams:
 
     r_goal: float = 1000.0
     r_collision: float = -1000.0
+    #: Terminal reward when an aircraft with a goal runs out of time (not in the paper: 0).
+    r_timeout: float = 0.0
     d_safe_factor: float = 4.0
     k_phi_goal: float = 4.0
     k_d_cpa: float = 4.0
