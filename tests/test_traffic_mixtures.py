@@ -189,3 +189,20 @@ def test_hyperparams_name_their_scenario() -> None:
     # --scenario wins over the file's
     args = parser.parse_args(["--hyperparams", "general", "--scenario", "head_on"])
     assert trainer._resolve_settings(args)["scenario"].name == "head_on"
+
+
+@pytest.mark.parametrize("r_timeout", [0.0, -250.0])
+def test_r_timeout_is_the_terminal_reward_of_a_timeout(r_timeout: float) -> None:
+    sc = paper()
+    own = replace(sc.aircraft[0], start=StartState(x=150.0, y=100.0, psi=90.0))
+    tr = replace(sc.aircraft[1], start=StartState(x=300.0, y=10.0, psi=270.0))
+    sc = replace(sc, aircraft=(own, tr), t_episode=0.5, reward=replace(sc.reward,
+                                                                      r_timeout=r_timeout))
+    env = acas_marl.parallel_env(scenario=sc)
+    env.reset(seed=0)
+    terms: list[float] = []
+    while env.agents:
+        *_, infos = env.step({a: np.zeros(1, np.float32) for a in env.agents})
+        terms.append(infos["ownship"]["r_terminal"])
+    assert infos["ownship"]["outcome"] == "timeout"
+    assert terms[-1] == r_timeout and all(t == 0.0 for t in terms[:-1])
