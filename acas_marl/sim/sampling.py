@@ -66,7 +66,7 @@ class _Program:
         self.rel_goal = np.zeros((N, K), np.bool_)
         self.ref = np.zeros((N, K), np.int64)
         self.goal = np.zeros((N, 2))
-        self.speed = np.array([float(ac.speed) for ac in sc.aircraft])
+        self.speed = np.array([ac.speed_max for ac in sc.aircraft])  # fixed: checked above
         self.r_col = np.array([float(ac.r_collision) for ac in sc.aircraft])
         for i, ac in enumerate(sc.aircraft):
             if ac.goal is not None:
