@@ -62,7 +62,8 @@ def test_negative_seed_is_refused() -> None:
 @pytest.mark.parametrize("name", list_scenarios())
 def test_every_shipped_scenario_is_compiled_and_exact(name: str) -> None:
     sc = resolve_scenario(name)
-    assert sampling.compiled(sc)
+    # a traffic count or a drawn speed (general_train) is drawn by the specification itself
+    assert sampling.compiled(sc) == (sc.encounter_columns == 3)
     seeds = np.concatenate([EDGE_SEEDS, np.random.default_rng(0).integers(0, 2**40, 1000)])
     got = sampling.sample_encounters(sc, seeds)
     for k, s in enumerate(seeds.tolist()):
