@@ -9,7 +9,7 @@
 #     sides) or further East (so a faster intruder can come from behind).
 # The airspace, goal, time and reward are the paper's, except that a timeout costs as much as a
 # collision (reward.r_timeout; without it PPO learned to flee every encounter and never reach
-# the goal: 0 goals in 1,000 evaluation episodes after 10^6 steps). The observation is fixed for every
+# the goal: docs/generalisation.md, "What was tried"). The observation is fixed for every
 # scenario the policy flies: sin/cos headings, K = 3 intruders (padded when fewer fly), and
 # normalisers fixed to V_max = 60 m/s and D = 377.36 m (the paper airspace's diagonal), so the
 # features mean the same in the shipped scenarios, whose fastest aircraft flies 40 m/s.
@@ -21,7 +21,7 @@ dt: 0.1
 t_episode: 10.0
 traffic_count:
   counts: [0, 1, 2, 3]
-  weights: [0.05, 0.45, 0.3, 0.2]
+  weights: [0.1, 0.6, 0.2, 0.1]
 aircraft:
   - name: ownship
     control: learn
@@ -31,7 +31,7 @@ aircraft:
       choice:
         - {x: 9.6, y: 100.0, psi: {uniform: [-3.0, 3.0]}, psi_relative_to_goal: true}
         - {x: {uniform: [9.6, 120.0]}, y: {uniform: [60.0, 140.0]}, psi: {uniform: [-10.0, 10.0]}, psi_relative_to_goal: true}
-      weights: [0.6, 0.4]
+      weights: [0.7, 0.3]
     goal: {x: 291.2, y: 100.0, radius: 28.8}
   - name: traffic_0
     control: straight
