@@ -220,13 +220,18 @@ class AcasTorchRLEnv(EnvBase):
         }
         if with_reward:
             g["reward"] = torch.from_numpy(reward)
-        out = TensorDict._new_unsafe({
-            self.group: TensorDict._new_unsafe(g, batch_size=torch.Size((E, n))),
+        root_entries: dict[Any, Any] = {
             "done": torch.from_numpy(root[:, 0:1]),
             "terminated": torch.from_numpy(root[:, 1:2]),
             "truncated": torch.from_numpy(root[:, 2:3]),
-        }, batch_size=torch.Size((E,)))
-        return out if self.device in (None, _CPU) else out.to(self.device)
+        }
+        if self.device == _CPU:  # the tensors are on it already: no checks, no moves, and
+            # TorchRL's set("next", ...) finds the env's device and copies nothing either
+            root_entries[self.group] = TensorDict._new_unsafe(
+                g, batch_size=torch.Size((E, n)), device=_CPU)
+            return TensorDict._new_unsafe(root_entries, batch_size=torch.Size((E,)), device=_CPU)
+        root_entries[self.group] = TensorDict(g, batch_size=(E, n))
+        return TensorDict(root_entries, batch_size=(E,)).to(self.device)
 
 
 _CPU = torch.device("cpu")
