@@ -129,3 +129,18 @@ def test_native_env_rejects_bad_input() -> None:
     td["agents", "action"] = torch.full((2, 1, 1), float("nan"))
     with pytest.raises(ValueError, match="not finite"):
         env.step(td)
+
+
+def test_quick_benchmark_prints_its_table(capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_torchrl.py"
+    spec = importlib.util.spec_from_file_location("bench_torchrl", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.main(["--quick", "--scenarios", "cooperative_pair"]) == 0
+    out = capsys.readouterr().out
+    row = next(ln for ln in out.splitlines() if ln.startswith("| cooperative_pair |"))
+    assert row.count("|") == 7 and "load average" in out
