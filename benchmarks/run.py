@@ -665,7 +665,8 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
     kept = kept_blocks(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + ("\n" + "\n\n".join(kept) + "\n" if kept else ""))
-    print(f"wrote {path}" + (f" (kept {len(kept)} block(s) other benchmarks wrote)" if kept else ""))
+    note = f" (kept {len(kept)} block(s) other benchmarks wrote)" if kept else ""
+    print(f"wrote {path}{note}")
 
 
 def kept_blocks(path: Path) -> list[str]:
