@@ -15,7 +15,8 @@ one resumed from its last checkpoint, so the same command continues the table::
     nice -n 19 python experiments/ablation_authors_code.py --out runs/ablation
     python experiments/ablation_authors_code.py --out runs/ablation --table   # the results
     python experiments/ablation_authors_code.py --out runs/ablation \
-        --figure docs/figures/replication/ablation.png                      # the curves
+        --figure docs/figures/replication/ablation.png \
+        --authors-npz GYM_ACAS2D/gym_ACAS2D/models/best_model_1048576_11/results/evaluations.npz
 """
 
 from __future__ import annotations
@@ -137,16 +138,22 @@ def table(out: Path) -> None:
         print(f"| {row} | {seed} | {show('best_model')} | {show(top)} ({top}) | {show(last)} |")
 
 
-def figure(out: Path, dest: Path) -> None:
-    """The training curves: GOAL of each run's periodic 10-episode evaluations."""
+def figure(out: Path, dest: Path, authors_npz: Path | None = None) -> None:
+    """The training curves: GOAL of each run's periodic 10-episode evaluations, and of the
+    authors' own run (their ``evaluations.npz``: returns above 500 are goals) if given."""
     import csv
 
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
+    if authors_npz is not None:
+        with np.load(authors_npz, allow_pickle=False) as d:
+            ax.plot(d["timesteps"], (d["results"] > 500).sum(axis=1), color="k", lw=2,
+                    marker="o", ms=3, label="their env, their run (model 11)")
     for row, seed in QUEUE:
         f = out / f"{row}-s{seed}" / "evaluations.csv"
         if not f.is_file():
@@ -172,13 +179,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", nargs="*", help="ROW-sSEED runs to make (default: the queue)")
     p.add_argument("--table", action="store_true", help="print the table and stop")
     p.add_argument("--figure", type=Path, help="draw the training curves there and stop")
+    p.add_argument("--authors-npz", type=Path, help="their run's evaluations.npz, drawn too")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     if a.table or a.figure:
         if a.table:
             table(a.out)
         if a.figure:
-            figure(a.out, a.figure)
+            figure(a.out, a.figure, a.authors_npz)
         return 0
     for row, seed in QUEUE:
         if a.only and f"{row}-s{seed}" not in a.only:
