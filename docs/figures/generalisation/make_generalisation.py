@@ -115,7 +115,7 @@ def row(name: str, r: dict[str, Any] | str, scenario: str, cmd: str, which: str 
         detour = f"{extra:.1f} m ({100 * extra / base:.1f} %)"
     else:
         detour = "- (no GOAL episode)"
-    return (f"| {name} | {dt:g} | {_pct(o['goal'] / n)} | {s['nmac_primary']} "
+    return (f"| {name} | {dt:g} | {100 * o['goal'] / n:.2f} % | {s['nmac_primary']} "
             f"({_pct(s['p_nmac_primary'])}) [{_pct(lo)}, {_pct(hi)}] | {cond} | "
             f"{_pct(s['los_rate'])} | {detour} | `{cmd}` |")
 
