@@ -99,6 +99,7 @@ SCENARIOS = {
     "staggered_4": lambda: staggered(4, "shared"),
     "cooperative_pair": lambda: acas_marl.load_scenario("cooperative_pair"),
     "cooperative_four": lambda: acas_marl.load_scenario("cooperative_four"),
+    "cooperative_eight": lambda: acas_marl.load_scenario("cooperative_eight"),
 }
 
 
@@ -126,6 +127,13 @@ def test_shipped_multi_agent_scenarios() -> None:
     env = acas_marl.parallel_env(four)
     obs, _ = env.reset(seed=3)
     assert all(o.shape == (14,) for o in obs.values())
+    eight = acas_marl.load_scenario("cooperative_eight")
+    assert len(eight.learning_agents) == 8 and eight.observation.n_intruders == 7
+    env = acas_marl.parallel_env(eight)
+    obs, _ = env.reset(seed=3)
+    assert len(obs) == 8 and all(o.shape == (26,) for o in obs.values())
+    other, _ = env.reset(seed=4)  # starts and headings are drawn: encounters differ
+    assert not np.array_equal(obs["ownship_0"], other["ownship_0"])
 
 
 # --- the core's multi-agent claims --------------------------------------------------------------

@@ -49,11 +49,12 @@ def test_pettingzoo_wrapper_passes_check_env_specs(scenario: str) -> None:
     assert td["next", "ownship", "info", "outcome"].dtype.is_floating_point
 
 
-@pytest.mark.parametrize("scenario", ["paper", "cooperative_pair", "cooperative_four"])
+@pytest.mark.parametrize("scenario", ["paper", "cooperative_pair", "cooperative_four",
+                                      "cooperative_eight"])
 def test_native_env_passes_check_env_specs(scenario: str) -> None:
     env = AcasTorchRLEnv(scenario, num_envs=16, seed=0)
     check_env_specs(env, seed=0)
-    n = {"paper": 1, "cooperative_pair": 2, "cooperative_four": 4}[scenario]
+    n = {"paper": 1, "cooperative_pair": 2, "cooperative_four": 4, "cooperative_eight": 8}[scenario]
     assert env.full_action_spec["agents", "action"].shape == (16, n, 1)
 
 
