@@ -1,0 +1,324 @@
+"""MAPPO and IPPO on the native batched TorchRL env (extra ``[torchrl]``).
+
+Both train one actor shared by every learning aircraft (TorchRL's ``MultiAgentMLP`` with
+``share_params=True``, a ``TanhNormal`` policy on [-1, 1] with a state-independent scale) with
+TorchRL's ``ClipPPOLoss`` and ``GAE`` on :class:`acas_marl.torchrl.AcasTorchRLEnv`. They
+differ in the critic:
+
+* ``mappo``: centralised (``MultiAgentMLP(centralized=True)``): agent a's value sees every
+  aircraft's observation. With ``critic_share_params=True`` (the default) one network gives
+  the same team value to all agents, which is the value of a ``reward_mode: shared``
+  scenario; ``False`` gives each agent its own head on the joint input.
+* ``ippo``: per agent (``centralized=False``): agent a's value sees only its own observation.
+
+Finished agents: the env's ``("agents", "mask")`` is True while an agent flies, so an agent's
+transition at step t is real iff its mask at t is True. Transitions after an agent's end are
+left out of every loss term and of the advantage normalisation; the agent's done flag on its
+last real transition cuts GAE's recursion there (``terminated`` does not bootstrap,
+``truncated`` bootstraps from the value of its final observation); and the centralised critic
+sees a finished agent's observation as zeros, so what a finished aircraft "observes" does not
+move the values of those still flying.
+
+Importing this module needs torch, torchrl and tensordict: ``pip install acas_marl[torchrl]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule, TensorDictSequential
+from torch import nn
+
+try:  # torchrl >= 0.15 names the single-process collector Collector
+    from torchrl.collectors import Collector
+except ImportError:  # pragma: no cover - older torchrl
+    from torchrl.collectors import SyncDataCollector as Collector
+from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+from acas_marl.torchrl import AcasTorchRLEnv
+
+#: The two algorithms: centralised or per-agent critic.
+ALGOS = ("mappo", "ippo")
+G = "agents"  # the env's group
+
+
+@dataclass(frozen=True)
+class MappoConfig:
+    """The hyperparameters of one MAPPO / IPPO run (``hyperparams/mappo.yaml`` names them)."""
+
+    algo: str = "mappo"
+    num_envs: int = 256            # encounters stepped together
+    rollout_steps: int = 64        # env steps per encounter per iteration
+    iterations: int = 100          # collect + update rounds
+    epochs: int = 4                # passes over each batch
+    minibatches: int = 4           # per epoch
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coef: float = 0.0
+    critic_coef: float = 1.0
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (64, 64)
+    log_std_init: float = -1.0
+    reward_scale: float = 0.01     # rewards times this in GAE and the critic (terminal +-1000)
+    critic_share_params: bool = True
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo: expected one of {ALGOS}, found {self.algo!r}")
+        for k in ("num_envs", "rollout_steps", "iterations", "epochs", "minibatches"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{k}: expected a positive integer, found {v!r}")
+        if not self.hidden or any(isinstance(h, bool) or not isinstance(h, int) or h < 1
+                                  for h in self.hidden):
+            raise ValueError(f"hidden: expected positive integer layer sizes, found "
+                             f"{self.hidden!r}")
+
+    def architecture(self, n_agents: int, obs_dim: int) -> dict[str, Any]:
+        """Everything needed to rebuild the networks (a policy file's JSON half)."""
+        return {"algo": self.algo, "n_agents": n_agents, "obs_dim": obs_dim,
+                "hidden": list(self.hidden), "log_std_init": self.log_std_init,
+                "critic_share_params": self.critic_share_params}
+
+
+# -- networks ---------------------------------------------------------------------------------
+def _mlp(n_agents: int, obs_dim: int, out: int, hidden: tuple[int, ...], centralized: bool,
+         share: bool) -> MultiAgentMLP:
+    return MultiAgentMLP(n_agent_inputs=obs_dim, n_agent_outputs=out, n_agents=n_agents,
+                         centralized=centralized, share_params=share, depth=len(hidden),
+                         num_cells=list(hidden), activation_class=nn.Tanh)
+
+
+class _MaskObservations(nn.Module):
+    """Zeros the observations of agents that are not flying (the critic's input)."""
+
+    def forward(self, obs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        return obs * mask.unsqueeze(-1).to(obs.dtype)
+
+
+def build_actor(arch: dict[str, Any]) -> ProbabilisticActor:
+    """The shared actor: per agent, its own observation -> TanhNormal on [-1, 1]."""
+    n, d, hidden = int(arch["n_agents"]), int(arch["obs_dim"]), tuple(arch["hidden"])
+    net = nn.Sequential(
+        _mlp(n, d, 1, hidden, centralized=False, share=True),
+        AddStateIndependentNormalScale(1, init_value=float(torch.exp(
+            torch.tensor(float(arch["log_std_init"]))))),
+    )
+    module = TensorDictModule(net, in_keys=[(G, "observation")],
+                              out_keys=[(G, "loc"), (G, "scale")])
+    return ProbabilisticActor(
+        module, in_keys=[(G, "loc"), (G, "scale")], out_keys=[(G, "action")],
+        distribution_class=TanhNormal, distribution_kwargs={"low": -1.0, "high": 1.0},
+        return_log_prob=True, log_prob_key=(G, "sample_log_prob"))
+
+
+def build_critic(arch: dict[str, Any]) -> TensorDictSequential:
+    """The critic: centralised over every agent's (masked) observation for MAPPO, per agent
+    for IPPO; writes ``("agents", "state_value")``."""
+    n, d, hidden = int(arch["n_agents"]), int(arch["obs_dim"]), tuple(arch["hidden"])
+    central = arch["algo"] == "mappo"
+    share = bool(arch["critic_share_params"]) if central else True
+    return TensorDictSequential(
+        TensorDictModule(_MaskObservations(), in_keys=[(G, "observation"), (G, "critic_mask")],
+                         out_keys=[(G, "critic_input")]),
+        TensorDictModule(_mlp(n, d, 1, hidden, centralized=central, share=share),
+                         in_keys=[(G, "critic_input")], out_keys=[(G, "state_value")]),
+    )
+
+
+def build_loss(actor: ProbabilisticActor, critic: TensorDictSequential,
+               cfg: MappoConfig) -> ClipPPOLoss:
+    """TorchRL's ClipPPOLoss (unreduced: :func:`masked_loss` averages over real transitions)
+    with its GAE value estimator on the group's keys."""
+    loss = ClipPPOLoss(actor_network=actor, critic_network=critic,
+                       clip_epsilon=cfg.clip_epsilon, entropy_bonus=cfg.entropy_coef > 0,
+                       entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef,
+                       normalize_advantage=False, reduction="none")
+    loss.set_keys(reward=(G, "reward"), action=(G, "action"),
+                  sample_log_prob=(G, "sample_log_prob"), value=(G, "state_value"),
+                  done=(G, "done"), terminated=(G, "terminated"),
+                  advantage=(G, "advantage"), value_target=(G, "value_target"))
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=cfg.gamma, lmbda=cfg.gae_lambda)
+    return loss
+
+
+# -- the masked objective ---------------------------------------------------------------------
+def real(td: TensorDictBase) -> torch.Tensor:
+    """(..., n_agents) bool: which agent transitions are real (the agent flew in them)."""
+    return td.get((G, "mask"))
+
+
+def set_critic_mask(data: TensorDictBase) -> TensorDictBase:
+    """``("agents", "critic_mask")`` at t and at ``"next"``: the step's mask, i.e. whether the
+    agent flew in transition t. The next state of an agent's last transition is its final
+    real observation (a truncated agent bootstraps from its value), so it is kept; every
+    state after that is zeroed in the critic's input."""
+    m = real(data)
+    data.set((G, "critic_mask"), m)
+    data.set(("next", G, "critic_mask"), m.clone())
+    return data
+
+
+def advantages(loss: ClipPPOLoss, data: TensorDictBase,
+               reward_scale: float = 1.0) -> TensorDictBase:
+    """GAE advantages and value targets into ``data`` (batch (E, T); its rewards scaled by
+    ``reward_scale`` in place), the advantage normalised over the real transitions only
+    (zero elsewhere)."""
+    set_critic_mask(data)
+    if reward_scale != 1.0:
+        key = ("next", G, "reward")
+        data.set(key, data.get(key) * reward_scale)
+    with torch.no_grad():
+        loss.value_estimator(data, params=loss.critic_network_params,
+                             target_params=loss.target_critic_network_params)
+        adv = data.get((G, "advantage"))
+        m = real(data).unsqueeze(-1).expand_as(adv)
+        mean = adv[m].mean()
+        std = adv[m].std() if int(m.sum()) > 1 else torch.ones(())
+        data.set((G, "advantage"), torch.where(m, (adv - mean) / (std + 1e-8),
+                                               torch.zeros_like(adv)))
+    return data
+
+
+def masked_loss(loss: ClipPPOLoss, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+    """ClipPPOLoss's terms, each averaged over the real agent transitions of ``batch``.
+
+    The entries of transitions that are not real (observation, action, log-probability,
+    advantage, value target) are replaced by zeros first, so whatever they hold (the actions
+    of a finished agent, even a NaN) cannot reach the loss or its gradients."""
+    m = real(batch)
+    batch = batch.clone(recurse=False)
+    g = batch.get(G).clone(recurse=False)
+    for k in ("observation", "action", "sample_log_prob", "advantage", "value_target"):
+        x = g.get(k)
+        g.set(k, torch.where(m.reshape(*m.shape, *[1] * (x.dim() - m.dim())), x,
+                             torch.zeros_like(x)))
+    batch.set(G, g)
+    out = loss(batch)
+    denom = m.sum().clamp_min(1)
+
+    def mean(x: torch.Tensor) -> torch.Tensor:
+        while x.dim() > m.dim():  # (..., n, 1) -> (..., n)
+            x = x.squeeze(-1) if x.shape[-1] == 1 else x.mean(-1)
+        return torch.where(m, x, torch.zeros_like(x)).sum() / denom
+
+    terms = {k: mean(v) for k in ("loss_objective", "loss_critic", "loss_entropy")
+             if (v := out.get(k, None)) is not None}
+    terms["loss"] = sum(terms.values(), torch.zeros(()))
+    return terms
+
+
+# -- training ---------------------------------------------------------------------------------
+@dataclass
+class IterationStats:
+    """One iteration's figures."""
+
+    iteration: int
+    agent_steps: int           # real agent transitions collected
+    episodes: int              # agent episodes that ended
+    mean_return: float         # their mean return (nan when none ended)
+    loss: float
+    loss_objective: float
+    loss_critic: float
+    seconds: float
+
+
+class MappoTrainer:
+    """Collect with TorchRL's single-process collector, update with the masked ClipPPOLoss.
+
+    ``scenario``: as :class:`AcasTorchRLEnv`; ``overrides``: scenario fields to replace (e.g.
+    ``dt``). ``seed`` seeds torch and the env's encounters.
+    """
+
+    def __init__(self, scenario: Any, cfg: MappoConfig, seed: int = 0,
+                 **overrides: Any) -> None:
+        torch.set_num_threads(1)
+        torch.manual_seed(seed)
+        self.cfg = cfg
+        self.env = AcasTorchRLEnv(scenario, num_envs=cfg.num_envs, seed=seed, **overrides)
+        n, d = len(self.env.agents), int(self.env.core.obs_dim)
+        self.arch = cfg.architecture(n, d)
+        self.actor = build_actor(self.arch)
+        self.critic = build_critic(self.arch)
+        self.loss = build_loss(self.actor, self.critic, cfg)
+        self.optim = torch.optim.Adam(self.loss.parameters(), lr=cfg.learning_rate)
+        extra = ({"auto_register_policy_transforms": False}  # the actor keeps no state
+                 if "auto_register_policy_transforms" in inspect.signature(Collector).parameters
+                 else {})
+        self.collector = Collector(
+            self.env, self.actor, frames_per_batch=cfg.num_envs * cfg.rollout_steps,
+            total_frames=cfg.num_envs * cfg.rollout_steps * cfg.iterations, **extra)
+        self._ret = torch.zeros(cfg.num_envs, n)
+        self._gen = torch.Generator().manual_seed(seed)
+
+    def _episode_returns(self, data: TensorDictBase) -> torch.Tensor:
+        """Returns of the agent episodes that ended in ``data`` (running sums carried over)."""
+        r = data.get(("next", G, "reward"))[..., 0]
+        ended = real(data) & data.get(("next", G, "done"))[..., 0]
+        out = []
+        for t in range(r.shape[1]):
+            self._ret += r[:, t]
+            out.append(self._ret[ended[:, t]].clone())
+            self._ret[ended[:, t]] = 0.0
+        return torch.cat(out)
+
+    def update(self, data: TensorDictBase) -> dict[str, float]:
+        """The PPO epochs on one batch ``data`` of shape (E, T)."""
+        cfg = self.cfg
+        advantages(self.loss, data, cfg.reward_scale)
+        flat = data.reshape(-1)
+        size = flat.shape[0] // cfg.minibatches
+        last: dict[str, torch.Tensor] = {}
+        for _ in range(cfg.epochs):
+            perm = torch.randperm(flat.shape[0], generator=self._gen)
+            for b in range(cfg.minibatches):
+                terms = masked_loss(self.loss, flat[perm[b * size:(b + 1) * size]])
+                self.optim.zero_grad()
+                terms["loss"].backward()
+                nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
+                self.optim.step()
+                last = terms
+        return {k: float(v.detach()) for k, v in last.items()}
+
+    def train(self, callback: Callable[[IterationStats], None] | None = None
+              ) -> list[IterationStats]:
+        """Run ``cfg.iterations`` iterations; ``callback`` sees each one's figures."""
+        stats = []
+        t0 = time.perf_counter()
+        for i, data in enumerate(self.collector):
+            rets = self._episode_returns(data)
+            steps = int(real(data).sum())
+            terms = self.update(data)
+            self.collector.update_policy_weights_()
+            s = IterationStats(
+                iteration=i, agent_steps=steps, episodes=int(rets.numel()),
+                mean_return=float(rets.mean()) if rets.numel() else float("nan"),
+                loss=terms["loss"], loss_objective=terms["loss_objective"],
+                loss_critic=terms["loss_critic"], seconds=time.perf_counter() - t0)
+            stats.append(s)
+            if callback is not None:
+                callback(s)
+        self.collector.shutdown()
+        return stats
+
+
+def config_from_mapping(values: dict[str, Any]) -> MappoConfig:
+    """A :class:`MappoConfig` from plain values; unknown keys refused with the valid ones."""
+    names = [f.name for f in dataclasses.fields(MappoConfig)]
+    unknown = sorted(set(values) - set(names))
+    if unknown:
+        raise ValueError(f"unknown MAPPO hyperparameter(s) {unknown}; valid: {names}")
+    v = dict(values)
+    if "hidden" in v:
+        v["hidden"] = tuple(v["hidden"])
+    return MappoConfig(**v)
