@@ -9,7 +9,7 @@ the layers below it, never above::
                 the adapters torchrl and rllib (optional extras)
     records     run_record, policy_zip, policy_file
     evaluation  stats, controllers, engine, summary, multi_agent, files, report
-    training    hyperparams, envs, monitor, trainer
+    training    hyperparams, envs, monitor, trainer, mappo
     viz         figures, gif
     cli         one module per command; docgen; the package's __init__ (the public names)
 """

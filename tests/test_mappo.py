@@ -3,7 +3,10 @@ sees every aircraft, a short run trains (acas_marl.training.mappo)."""
 
 from __future__ import annotations
 
+import io
 import math
+import zipfile
+from pathlib import Path
 
 import pytest
 
@@ -12,6 +15,7 @@ pytest.importorskip("torchrl", reason="needs acas_marl[torchrl]")
 
 from tensordict import TensorDict  # noqa: E402
 
+from acas_marl.errors import UserError  # noqa: E402
 from acas_marl.training.mappo import (  # noqa: E402
     MappoConfig,
     MappoTrainer,
@@ -20,7 +24,9 @@ from acas_marl.training.mappo import (  # noqa: E402
     build_critic,
     build_loss,
     config_from_mapping,
+    load_policy,
     masked_loss,
+    save_policy,
 )
 
 N, D, T, END = 2, 8, 6, 2  # agents, obs features, steps; agent 0's last real step is END
@@ -148,3 +154,37 @@ def test_config_refuses_bad_values() -> None:
     with pytest.raises(ValueError, match="unknown MAPPO hyperparameter"):
         config_from_mapping({"lr": 1e-3})
     assert config_from_mapping({"hidden": [32]}).hidden == (32,)
+
+
+def test_policy_file_round_trip_and_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                             ) -> None:
+    arch = MappoConfig(algo="mappo", hidden=(16, 16)).architecture(2, D)
+    torch.manual_seed(5)
+    actor, critic = build_actor(arch), build_critic(arch)
+    f = save_policy(tmp_path / "p.zip", arch, actor, critic)
+    arch2, actor2, critic2 = load_policy(f)
+    assert arch2 == arch
+    for a, b in ((actor, actor2), (critic, critic2)):
+        sa, sb = a.state_dict(), b.state_dict()
+        assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+    class Evil:  # a pickle that calls print when unpickled
+        def __reduce__(self) -> tuple[object, tuple[str]]:
+            return (print, ("unpickled: ran code",))
+
+    buf = io.BytesIO()
+    torch.save({"x": Evil()}, buf)
+    evil = tmp_path / "evil.zip"
+    with zipfile.ZipFile(f) as z, zipfile.ZipFile(evil, "w") as out:
+        for n in z.namelist():
+            out.writestr(n, buf.getvalue() if n == "actor.pt" else z.read(n))
+    with pytest.raises(UserError, match="cannot load the MAPPO policy"):
+        load_policy(evil)
+    assert "ran code" not in capsys.readouterr().out
+    with zipfile.ZipFile(tmp_path / "empty.zip", "w"):
+        pass
+    with pytest.raises(UserError, match="not a MAPPO policy file"):
+        load_policy(tmp_path / "empty.zip")
+    (tmp_path / "text.zip").write_text("hello")
+    with pytest.raises(UserError, match="cannot read"):
+        load_policy(tmp_path / "text.zip")

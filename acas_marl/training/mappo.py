@@ -26,9 +26,14 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import io
+import json
+import pickle
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -43,6 +48,7 @@ except ImportError:  # pragma: no cover - older torchrl
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
+from acas_marl.errors import UserError
 from acas_marl.torchrl import AcasTorchRLEnv
 
 #: The two algorithms: centralised or per-agent critic.
@@ -310,6 +316,66 @@ class MappoTrainer:
                 callback(s)
         self.collector.shutdown()
         return stats
+
+
+# -- policy files -----------------------------------------------------------------------------
+#: The members of a MAPPO / IPPO policy file (a zip): the architecture as JSON, the weights as
+#: ``torch.save`` state dicts, read back with ``torch.load(weights_only=True)`` (tensors and
+#: plain containers only: loading a file never runs its code).
+POLICY_MEMBERS = ("architecture.json", "actor.pt", "critic.pt")
+POLICY_FORMAT = "acas_marl.mappo/1"
+
+
+def save_policy(path: str | Path, arch: dict[str, Any], actor: nn.Module,
+                critic: nn.Module) -> Path:
+    """Write ``actor`` and ``critic`` (built from ``arch``) to the zip ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("architecture.json", json.dumps({"format": POLICY_FORMAT, **arch}, indent=1))
+        for name, mod in (("actor.pt", actor), ("critic.pt", critic)):
+            buf = io.BytesIO()
+            torch.save(mod.state_dict(), buf)
+            z.writestr(name, buf.getvalue())
+    return path
+
+
+def load_policy(path: str | Path) -> tuple[dict[str, Any], ProbabilisticActor,
+                                           TensorDictSequential]:
+    """``(arch, actor, critic)`` from a file of :func:`save_policy`, without unpickling: the
+    architecture from JSON (checked key by key), the weights by
+    ``torch.load(weights_only=True)``. A file that is not one gives a one-line UserError."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            if not set(POLICY_MEMBERS) <= names:
+                raise UserError(f"{path}: not a MAPPO policy file (needs members "
+                                f"{list(POLICY_MEMBERS)}, found {sorted(names)})")
+            arch = json.loads(z.read("architecture.json"))
+            blobs = {n: z.read(n) for n in POLICY_MEMBERS[1:]}
+    except (OSError, zipfile.BadZipFile, json.JSONDecodeError) as e:
+        raise UserError(f"{path}: cannot read a MAPPO policy file: {e}") from None
+    if not isinstance(arch, dict) or arch.pop("format", None) != POLICY_FORMAT:
+        raise UserError(f"{path}: architecture.json: expected format {POLICY_FORMAT!r}")
+    want = set(MappoConfig().architecture(1, 1))
+    if set(arch) != want:
+        raise UserError(f"{path}: architecture.json: expected keys {sorted(want)}, found "
+                        f"{sorted(arch)}")
+    try:
+        cfg = MappoConfig(algo=arch["algo"], hidden=tuple(arch["hidden"]))
+        n, d = int(arch["n_agents"]), int(arch["obs_dim"])
+        if n < 1 or d < 1:
+            raise ValueError(f"n_agents and obs_dim must be positive, found {n}, {d}")
+        del cfg
+        actor, critic = build_actor(arch), build_critic(arch)
+        for mod, name in ((actor, "actor.pt"), (critic, "critic.pt")):
+            state = torch.load(io.BytesIO(blobs[name]), weights_only=True)
+            mod.load_state_dict(state)
+    except (ValueError, TypeError, RuntimeError, KeyError, pickle.UnpicklingError) as e:
+        raise UserError(f"{path}: cannot load the MAPPO policy: "
+                        f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+    return arch, actor, critic
 
 
 def config_from_mapping(values: dict[str, Any]) -> MappoConfig:
