@@ -188,3 +188,24 @@ def test_policy_file_round_trip_and_refusals(tmp_path: Path, capsys: pytest.Capt
     (tmp_path / "text.zip").write_text("hello")
     with pytest.raises(UserError, match="cannot read"):
         load_policy(tmp_path / "text.zip")
+
+
+def test_cli_train_mappo_writes_a_run_directory(tmp_path: Path) -> None:
+    import json
+
+    from acas_marl.cli import main
+
+    out = tmp_path / "run"
+    assert main(["train", "--algo", "ippo", "--steps", "2000", "--n-envs", "16",
+                 "--eval-episodes", "8", "--out", str(out)]) == 0
+    for name in ("config.json", "scenario.yaml", "state.json", "evaluations.csv",
+                 "best_policy.mappo.zip", "final_policy.mappo.zip"):
+        assert (out / name).is_file(), name
+    assert any((out / "tb").iterdir())  # TensorBoard events
+    config = json.loads((out / "config.json").read_text())
+    assert config["algo"] == "ippo" and config["hyperparams"]["num_envs"] == 16
+    state = json.loads((out / "state.json").read_text())
+    assert state["best"] is not None and state["iterations"] >= 1
+    arch, _, _ = load_policy(out / "best_policy.mappo.zip")
+    assert arch["algo"] == "ippo" and arch["n_agents"] == 2
+    assert main(["train", "--algo", "ippo", "--steps", "2000", "--out", str(out)]) == 2

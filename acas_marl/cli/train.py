@@ -49,11 +49,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vec", choices=("dummy", "batched"), default=None,
                         help="vectorisation: SB3 DummyVecEnv or acas_marl's batched VecEnv "
                              "(default: dummy, or the hyperparameter file's vec)")
-    parser.add_argument("--algo", choices=("ppo", "ppo-lag", "pid-lag"), default=None,
+    parser.add_argument("--algo", choices=("ppo", "ppo-lag", "pid-lag", "mappo", "ippo"),
+                        default=None,
                         help="ppo (SB3's), or constrained PPO with a Lagrange multiplier on the "
                              "mean episode cost (steps inside D_safe) against the file's "
                              "cost_limit: ppo-lag (Ray et al. 2019) or pid-lag (Stooke et al. "
-                             "2020); docs/safe_rl.md (default: ppo, or the file's algo)")
+                             "2020); docs/safe_rl.md; or mappo / ippo on the native TorchRL env "
+                             "(extra [torchrl], hyperparams/mappo.yaml; default: ppo, or the "
+                             "file's algo)")
     parser.add_argument("--eval-freq", type=int, default=None,
                         help=f"evaluate every this many steps (default: {PAPER_EVAL_FREQ})")
     parser.add_argument("--eval-episodes", type=int, default=None,

@@ -146,6 +146,10 @@ def run(args: argparse.Namespace) -> int:
     if args.threads < 1:
         raise UserError(f"--threads must be a positive integer, got {args.threads}")
     torch.set_num_threads(args.threads)
+    if getattr(args, "algo", None) in ("mappo", "ippo"):  # the extra [torchrl]
+        from acas_marl.training.mappo_run import run_mappo
+
+        return run_mappo(args)
     if args.resume is not None:
         return _resume(args)
     settings = _resolve_settings(args)
