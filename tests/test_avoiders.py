@@ -87,7 +87,8 @@ def test_resolves_hand_built_encounters(name: str, geometry: str) -> None:
 
 
 @pytest.mark.parametrize("geometry", ["head_on", "crossing"])
-@pytest.mark.parametrize("name", AVOIDERS)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "mdp" else n
+                                  for n in AVOIDERS])  # the MDP builds a table for the pair
 def test_a_cooperative_pair_both_avoiding(name: str, geometry: str) -> None:
     sc = _encounter(geometry, ENCOUNTERS[geometry], cooperative=True)
     r = run_batched(sc, [0], scripted_controllers(sc, name))

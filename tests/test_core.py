@@ -145,6 +145,7 @@ def test_plain_python_core_matches_the_compiled_one():
         assert a[2:] == pytest.approx(b[2:], rel=1e-9, abs=1e-9)
 
 
+@pytest.mark.slow  # ~4 s
 def test_paper_baseline_statistics():
     """Both aircraft straight on the paper's encounter model: goal episodes about 250 m / 6.3 s,
     collisions about 150 m / 4 s (paper, Fig. 10)."""

@@ -114,6 +114,7 @@ def test_batched_equals_one_encounter_ppo_200_seeds(ppo_path: Path) -> None:
     _assert_batched_equals_one_encounter_ppo(ppo_path, 200)
 
 
+@pytest.mark.slow  # ~5 s: model.predict once per step
 def test_batched_equals_model_predict_path(ppo_path: Path) -> None:
     """The one-encounter path through SB3's own ``model.predict`` (fewer seeds: it is slow)."""
     sc = paper()

@@ -95,6 +95,7 @@ def test_oracle_agrees_with_brute_force_on_200_encounters() -> None:
     assert oracle.n_unavoidable == len(UNAVOIDABLE)
 
 
+@pytest.mark.slow  # ~5 s: the oracle on 2,000 encounters
 def test_unavoidable_list_is_the_oracles() -> None:
     sc = resolve_scenario("random_encounters")
     init = encounters(sc, eval_seeds(0, 2000))

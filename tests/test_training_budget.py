@@ -11,6 +11,7 @@ from acas_marl.cli import main
 from acas_marl.run_record import RunDirectory
 
 
+@pytest.mark.slow  # ~4 s of training
 def test_steps_are_honoured_and_no_evaluation_means_no_best_model(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
