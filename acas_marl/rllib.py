@@ -63,7 +63,7 @@ class AcasRLlibEnv(MultiAgentEnv):
         self.env = ScriptedAgents(self.base)
         names: list[str] = list(self.env.possible_agents)
         self.possible_agents = list(names)
-        self.agents: list[str] = []
+        self.agents: list[Any] = []  # RLlib types it list[AgentID]
         self.observation_spaces = {a: self.base.observation_space(a) for a in names}
         self.action_spaces = {a: self.base.action_space(a) for a in names}
         self.render_mode = render_mode
