@@ -103,7 +103,8 @@ def test_a_cooperative_pair_both_avoiding(name: str, geometry: str) -> None:
         assert (r.outcome[0] == GOAL).all()
 
 
-@pytest.mark.parametrize("name", AVOIDERS)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "mdp" else n
+                                  for n in AVOIDERS])  # mdp: ~20 s on a clean clone (its table)
 def test_batched_equals_one_encounter_at_a_time(name: str) -> None:
     """50 random encounters: the engine (batches of 16, slots reused, the tail sliced) and the
     env with ScriptedAgents give the same episodes bit for bit."""

@@ -191,7 +191,8 @@ def test_batched_vec_env(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)]  # ~6 s each
+    "sig", [pytest.param(signal.SIGINT, marks=pytest.mark.slow),  # 6-16 s each (a subprocess
+            pytest.param(signal.SIGTERM, marks=pytest.mark.slow)]  # training from cold caches)
 )
 def test_interrupt_leaves_loadable_best_model(tmp_path: Path, sig: signal.Signals) -> None:
     out = tmp_path / "run"
