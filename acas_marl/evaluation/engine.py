@@ -284,18 +284,16 @@ def run_batched(
     record_rows(idx, final=False)
     n_live = M
     while n_live > 0:
-        if n_live == M:
-            for i, c in ctrl.items():
+        live = None if n_live == M else np.flatnonzero(slot_ep >= 0)
+        for i, c in ctrl.items():
+            # the whole batch (finished rows ignored in the tail) unless the controller reads
+            # its info: a network's float32 rows then always come from one matrix shape and so
+            # do not depend on how many encounters still fly
+            if live is None or not uses_info[i]:
                 actions[:, i] = c.act(core.obs[:, i], infos[i])
-        else:  # the tail: only the encounters still flying
-            live = np.flatnonzero(slot_ep >= 0)
-            for i, c in ctrl.items():
-                if uses_info[i]:
-                    sub = {k: v[live] for k, v in infos[i].items()}
-                    actions[live, i] = c.act(core.obs[live, i], sub)
-                else:  # the whole batch, finished rows ignored: a network's float32 rows then
-                    # come from one matrix shape and so do not depend on how many still fly
-                    actions[:, i] = c.act(core.obs[:, i], infos[i])
+            else:  # the tail, for a controller reading its info: only the encounters flying
+                sub = {k: v[live] for k, v in infos[i].items()}
+                actions[live, i] = c.act(core.obs[live, i], sub)
         core.step(actions)
         fin = fin_buf[: _finished(core.status, slot_ep, fin_buf)]
         if traj is not None:
