@@ -212,9 +212,17 @@ def test_sb3_controller_matches_predict(ppo_path: Path) -> None:
     np.testing.assert_allclose(batch, one, rtol=0, atol=1e-6)
     assert np.all(np.abs(batch) <= 1.0)
     assert batch.std() > 0.01
-    # the fused addmm path gives the modules' numbers exactly
+    # the fused addmm path, with its kept per-size buffers, gives the modules' numbers
+    # exactly, whatever sizes came before (a tail, one encounter, the batch again), and the
+    # returned actions are not views of a buffer the next call overwrites
     assert ctrl._plan is not None
+    fused = {n: ctrl.act(obs[:n]) for n in (50, 7, 1, 50, 7)}
+    kept = fused[50].copy()
+    ctrl.act(-obs)
+    np.testing.assert_array_equal(fused[50], kept)
     ctrl._plan = None
+    for n, a in fused.items():
+        np.testing.assert_array_equal(ctrl.act(obs[:n]), a)
     np.testing.assert_array_equal(ctrl.act(obs), batch)
 
 

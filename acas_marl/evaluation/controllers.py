@@ -59,6 +59,9 @@ class SB3Controller:
             self.policy, "action_net"
         )
         self._plan = self._fused_plan() if self._actor_critic else None
+        # the fused plan's input and layer outputs, kept per batch size: a fresh 4096 x 64
+        # float32 tensor per layer and step costs about as much as the matrix product itself
+        self._buffers: dict[int, list[Any]] = {}
 
     def _fused_plan(self) -> list[tuple[str, Any, Any]] | None:
         """The actor as (op, weight^T, bias) steps, when it is Flatten -> [Linear, act]* ->
@@ -83,6 +86,21 @@ class SB3Controller:
                 return None
         return plan
 
+    def _plan_buffers(self, n: int) -> list[Any]:
+        """The fused plan's float32 input (n, obs_dim) and one output per linear layer, made
+        once per batch size (``addmm(..., out=)`` runs the same kernel, so the same numbers)."""
+        bufs = self._buffers.get(n)
+        if bufs is None:
+            assert self._plan is not None
+            torch = self._torch
+            bufs = [torch.empty((n, self.obs_dim), dtype=torch.float32)]
+            bufs += [torch.empty((n, w.shape[1]), dtype=torch.float32)
+                     for op, w, _ in self._plan if op == "linear"]
+            if len(self._buffers) >= 8:  # a few sizes (the batch, a tail, one encounter)
+                self._buffers.clear()
+            self._buffers[n] = bufs
+        return bufs
+
     @property
     def obs_dim(self) -> int:
         return int(np.prod(self.model.observation_space.shape))
@@ -91,18 +109,22 @@ class SB3Controller:
         torch = self._torch
         p = self.policy
         with torch.no_grad():
-            x = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32))
             if self._plan is not None:
-                h = x
+                h, *outs = self._plan_buffers(obs.shape[0])
+                h.numpy()[:] = obs
+                k = 0
                 for op, w, b in self._plan:
                     if op == "linear":
-                        h = torch.addmm(b, h, w)
+                        h = torch.addmm(b, h, w, out=outs[k])
+                        k += 1
                     elif op == "tanh":
                         h = h.tanh_()
                     elif op == "relu":
                         h = h.relu_()
                 a = h.numpy().reshape(-1).astype(np.float64)
-            elif self._actor_critic:
+                return np.clip(a, self.low, self.high)
+            x = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32))
+            if self._actor_critic:
                 features = p.extract_features(x, p.pi_features_extractor)
                 mean = p.action_net(p.mlp_extractor.forward_actor(features))
                 a = mean.numpy().reshape(-1).astype(np.float64)
