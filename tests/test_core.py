@@ -251,3 +251,52 @@ def test_raw_sincos_observation_with_padding_and_an_aircraft_without_goal():
             assert (got["d_sep_1"], got["d_cpa_1"], got["v_closing_1"]) == pytest.approx(
                 (far, far, 80.0), rel=1e-6)
         obs, _, _, _, infos = env.step({a: np.array([0.5]) for a in env.agents})
+
+
+def test_relative_intruder_features_on_a_hand_built_geometry():
+    """intruder_features: relative: after each triple, the intruder's bearing from the nose,
+    its heading relative to the ownship's (sin, cos, counter-clockwise) and its speed; a
+    missing intruder is padded with zeros; the bounds hold."""
+    from acas_marl.sim.core import Core
+    from acas_marl.sim.observation import ObservationLayout, observation_bounds
+    from acas_marl.sim.scenario import ObservationParams
+
+    sc = acas_marl.paper().with_overrides(observation=ObservationParams(
+        heading_encoding="sincos", n_intruders=2, intruder_features="relative"))
+    layout = ObservationLayout.of(sc)
+    assert layout.size == 7 + 2 * 8
+    names = layout.names
+    assert names[7:15] == ("d_sep_0", "d_cpa_0", "v_closing_0", "sin_bearing_0",
+                           "cos_bearing_0", "sin_rel_heading_0", "cos_rel_heading_0", "speed_0")
+    core = Core(sc, 2)
+    # ownship heading North-East (45 deg) at (100, 100); the intruder 50 m due North of it
+    # (45 deg left of the nose), heading West (135 deg left of the ownship's heading); in the
+    # second encounter due South-East (90 deg right), heading the same way as the ownship
+    init = np.array([  # x, y (m), psi (deg), as Scenario.sample_encounter draws them
+        [[100.0, 100.0, 45.0], [100.0, 150.0, 180.0]],
+        [[100.0, 100.0, 45.0], [100.0 + 30.0 / math.sqrt(2), 100.0 - 30.0 / math.sqrt(2), 45.0]],
+    ])
+    core.reset(init)
+    got = [dict(zip(names, core.obs[e, 0].tolist(), strict=True)) for e in range(2)]
+    s45 = math.sin(math.radians(45.0))
+    assert (got[0]["sin_bearing_0"], got[0]["cos_bearing_0"]) == pytest.approx((s45, s45),
+                                                                               abs=1e-6)
+    assert (got[0]["sin_rel_heading_0"], got[0]["cos_rel_heading_0"]) == pytest.approx(
+        (s45, -s45), abs=1e-6)
+    assert (got[1]["sin_bearing_0"], got[1]["cos_bearing_0"]) == pytest.approx((-1.0, 0.0),
+                                                                               abs=1e-6)
+    assert (got[1]["sin_rel_heading_0"], got[1]["cos_rel_heading_0"]) == pytest.approx(
+        (0.0, 1.0), abs=1e-6)
+    assert got[0]["speed_0"] == pytest.approx(40.0 / sc.speed_scale)
+    # the second slot is padding: the paper's triple of a far, diverging intruder, then zeros
+    assert [got[0][f"{k}_1"] for k in ("sin_bearing", "cos_bearing", "sin_rel_heading",
+                                       "cos_rel_heading", "speed")] == [0.0] * 5
+    # the intruder's own view of the ownship (its first slot) and the bounds over a flight
+    env = acas_marl.parallel_env(sc)
+    low, high = observation_bounds(sc, 0)
+    obs, _ = env.reset(seed=1)
+    for _ in range(60):
+        assert np.all(obs["ownship"] >= low) and np.all(obs["ownship"] <= high)
+        obs, *_ = env.step({a: np.array([0.7]) for a in env.agents})
+    # the paper's layout is unchanged by the option's existence
+    assert ObservationLayout.of(acas_marl.paper()).size == 5 + 3

@@ -252,6 +252,13 @@ CASES: list[tuple[str, str, str, str]] = [
         "'sin_cos'; did you mean 'sincos'?",
     ),
     (
+        "intruder_features_typo",
+        "  n_intruders: 1",
+        "  n_intruders: 1\n  intruder_features: relativ",
+        "{file}, line 22: observation.intruder_features: expected one of paper, relative, "
+        "found 'relativ'; did you mean 'relative'?",
+    ),
+    (
         "reward_mode_unknown",
         "dt: 0.01",
         "dt: 0.01\nreward_mode: team",

@@ -82,8 +82,10 @@ NP = 8
     G_AC_ARCTAN,
     G_AC_LOOK,
     G_R_TIMEOUT,
-) = range(26)
-NG = 26
+    # observation.intruder_features == "relative": bearing, heading and speed per intruder
+    G_INTR_REL,
+) = range(27)
+NG = 27
 
 # --- outputs O[e, i, :]: raw SI values, the source of infos and metrics ------------------------
 (
@@ -202,6 +204,30 @@ def _put_angle(
 
 
 # --- kernels ----------------------------------------------------------------------------------
+@njit(cache=True, error_model="numpy")
+def _put_relative(OBS: Arr, e: int, i: int, k: int, S: Arr, j: int, normalise: bool,
+                  vmax: float) -> None:
+    """Intruder ``j`` as aircraft ``i`` sees it (``intruder_features: relative``), at
+    ``OBS[e, i, k:k + 5]``: sin and cos of its bearing from ``i``'s nose and of its heading
+    relative to ``i``'s (both counter-clockwise), and its speed (/ V_max when normalised)."""
+    ci = S[e, i, S_COS]
+    si = S[e, i, S_SIN]
+    dx = S[e, j, S_X] - S[e, i, S_X]
+    dy = S[e, j, S_Y] - S[e, i, S_Y]
+    d = math.sqrt(dx * dx + dy * dy)
+    if d > 0.0:
+        OBS[e, i, k] = (dy * ci - dx * si) / d
+        OBS[e, i, k + 1] = (dx * ci + dy * si) / d
+    else:  # on top of each other: no bearing
+        OBS[e, i, k] = 0.0
+        OBS[e, i, k + 1] = 0.0
+    cj = S[e, j, S_COS]
+    sj = S[e, j, S_SIN]
+    OBS[e, i, k + 2] = sj * ci - cj * si
+    OBS[e, i, k + 3] = cj * ci + sj * si
+    OBS[e, i, k + 4] = S[e, j, S_V] / vmax if normalise else S[e, j, S_V]
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _outputs(
     e: int,
@@ -231,6 +257,7 @@ def _outputs(
     normalise = G[G_NORMALISE] > 0.5
     arctan = G[G_AC_ARCTAN] > 0.5
     look = G[G_AC_LOOK] > 0.5
+    relative = G[G_INTR_REL] > 0.5
     # the clock the observation and d_t read: the authors' counts observations (one ahead)
     t_obs = (steps[e] + 1) * dt if G[G_AC_CLOCK] > 0.5 else t
     d_t = 1.0 - t_obs / T if G[G_TIME_DISC] > 0.5 else 1.0
@@ -387,6 +414,8 @@ def _outputs(
                     OBS[e, i, k] = ds
                     OBS[e, i, k + 1] = dc
                     OBS[e, i, k + 2] = vc
+                if relative:
+                    _put_relative(OBS, e, i, k + 3, S, jm, normalise, vmax)
             else:  # padding: far away, wide miss, diverging
                 if normalise:
                     OBS[e, i, k] = 1.0
@@ -396,7 +425,10 @@ def _outputs(
                     OBS[e, i, k] = d_sep_norm
                     OBS[e, i, k + 1] = d_sep_norm
                     OBS[e, i, k + 2] = v_norm
-            k += 3
+                if relative:  # no bearing, no heading (off the unit circle), speed 0
+                    for f in range(5):
+                        OBS[e, i, k + 3 + f] = 0.0
+            k += 8 if relative else 3
 
 
 @njit(cache=True, error_model="numpy")
@@ -725,6 +757,7 @@ def pack(scenario: Scenario) -> _Packed:
                   (G_AC_LOOK, code.v_closing_lookahead)):
         G[k] = 1.0 if on else 0.0
     G[G_R_TIMEOUT] = r.r_timeout
+    G[G_INTR_REL] = 1.0 if layout.relative else 0.0
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(G))):
         raise ScenarioError(
             f"scenario {sc.name!r}: a parameter is not finite; expected finite numbers "

@@ -4,6 +4,12 @@ Eq. 21 of the paper, normalised as its authors did, then ``K`` threat-ordered in
 
     [t, psi, d_dev, d_goal, phi_goal, (d_sep, d_cpa, v_closing) x K]
 
+With ``intruder_features: relative`` each intruder's triple is followed by where it is and
+where it goes, in the aircraft's frame: ``sin_bearing, cos_bearing`` (its bearing from the
+aircraft's nose, counter-clockwise), ``sin_rel_heading, cos_rel_heading`` (its heading minus
+the aircraft's) and ``speed`` (divided by V_max when normalised). The paper's triple says how
+close an intruder will pass and on which side, not from where it comes, which is enough for the
+paper's one encounter family and not for an intruder from any direction.
 With ``heading_encoding: sincos`` each angle is written as its sine and cosine instead of
 ``angle / 360``, which jumps from 1 to 0 at East, where the paper's ownship flies. Intruders are
 ordered by threat (closing ones first, each group nearest first); missing intruders are padded
@@ -27,6 +33,10 @@ SINCOS_OWN: tuple[str, ...] = (
 )
 #: Features of each observed intruder, in order.
 INTRUDER: tuple[str, ...] = ("d_sep", "d_cpa", "v_closing")
+#: Features of each observed intruder with ``intruder_features: relative``, in order.
+INTRUDER_RELATIVE: tuple[str, ...] = (
+    *INTRUDER, "sin_bearing", "cos_bearing", "sin_rel_heading", "cos_rel_heading", "speed",
+)
 
 
 @dataclass(frozen=True)
@@ -55,17 +65,26 @@ class ObservationLayout:
     Attributes:
         sincos: angles as sin/cos pairs (``heading_encoding: sincos``) or ``angle / 360``.
         normalise: features divided by their normalisers (the authors' scaling).
-        n_intruders: intruder triples ``K``.
+        n_intruders: intruders observed ``K``.
+        relative: each intruder's bearing, relative heading and speed follow its triple
+            (``intruder_features: relative``).
     """
 
     sincos: bool
     normalise: bool
     n_intruders: int
+    relative: bool = False
 
     @classmethod
     def of(cls, scenario: Scenario) -> ObservationLayout:
         ob = scenario.observation
-        return cls(ob.heading_encoding == "sincos", bool(ob.normalise), int(ob.n_intruders))
+        return cls(ob.heading_encoding == "sincos", bool(ob.normalise), int(ob.n_intruders),
+                   ob.intruder_features == "relative")
+
+    @property
+    def intruder_names(self) -> tuple[str, ...]:
+        """Features of each intruder, in order."""
+        return INTRUDER_RELATIVE if self.relative else INTRUDER
 
     @property
     def own_names(self) -> tuple[str, ...]:
@@ -78,13 +97,13 @@ class ObservationLayout:
     @property
     def names(self) -> tuple[str, ...]:
         """Feature names, in order."""
-        tail = [f"{f}_{m}" for m in range(self.n_intruders) for f in INTRUDER]
+        tail = [f"{f}_{m}" for m in range(self.n_intruders) for f in self.intruder_names]
         return (*self.own_names, *tail)
 
     @property
     def size(self) -> int:
-        """Length of the vector: 5 (7 with sincos) + 3 K."""
-        return self.n_own + len(INTRUDER) * self.n_intruders
+        """Length of the vector: 5 (7 with sincos) + 3 K (8 K with relative intruders)."""
+        return self.n_own + len(self.intruder_names) * self.n_intruders
 
     def features(self, scenario: Scenario, index: int) -> tuple[Feature, ...]:
         """Every feature of aircraft ``index`` with its unit, normaliser and bounds.
@@ -129,6 +148,12 @@ class ObservationLayout:
             out.append(Feature(f"d_sep_{m}", "m", "D + 2 V_max T_episode", 0.0, s_hi))
             out.append(Feature(f"d_cpa_{m}", "m", "D", -c, c))
             out.append(Feature(f"v_closing_{m}", "m/s", "V + V_max", -v_hi, v_hi))
+            if self.relative:
+                for name in ("sin_bearing", "cos_bearing", "sin_rel_heading",
+                             "cos_rel_heading"):
+                    out.append(Feature(f"{name}_{m}", "1", "1", -1.0, 1.0))
+                speed_hi = max(1.0, vmax_true / sc.speed_scale) if n else vmax_true
+                out.append(Feature(f"speed_{m}", "m/s", "V_max", 0.0, speed_hi))
         return tuple(out)
 
     def bounds(self, scenario: Scenario, index: int) -> tuple[np.ndarray, np.ndarray]:

@@ -32,6 +32,7 @@ from acas_marl.sim.scenario_parts import (
     Airspace,
     Goal,
     HeadingEncoding,
+    IntruderFeatures,
     ObservationParams,
     RelativeStart,
     RewardMode,
@@ -47,7 +48,8 @@ from acas_marl.sim.scenario_parts import (
 )
 
 __all__ = [
-    "BUILTIN", "G0", "AircraftSpec", "Airspace", "Goal", "HeadingEncoding", "ObservationParams",
+    "BUILTIN", "G0", "AircraftSpec", "Airspace", "Goal", "HeadingEncoding", "IntruderFeatures",
+    "ObservationParams",
     "RelativeStart", "RewardMode", "RewardParams", "Scenario", "StartChoice", "StartOption",
     "StartState", "TrafficCount", "Uniform", "UnknownOverrideError", "Value", "check_limits",
     "paper", "value_range",

@@ -288,6 +288,7 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
             "n_intruders": int(sc.observation.n_intruders),
             "speed_scale": _optional(sc.observation.speed_scale),
             "length_scale": _optional(sc.observation.length_scale),
+            "intruder_features": sc.observation.intruder_features,
         },
         "reward_mode": sc.reward_mode,
         "traffic_count": None

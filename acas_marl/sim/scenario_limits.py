@@ -17,6 +17,7 @@ from acas_marl.sim.scenario_parts import (
     Airspace,
     Goal,
     HeadingEncoding,
+    IntruderFeatures,
     ObservationParams,
     RelativeStart,
     RewardMode,
@@ -133,6 +134,10 @@ def check_limits(sc: Any, fail: Fail) -> None:
     if o.heading_encoding not in encodings:
         fail("observation.heading_encoding",
              f"expected one of {', '.join(encodings)}, found {show(o.heading_encoding)}")
+    features = get_args(IntruderFeatures)
+    if o.intruder_features not in features:
+        fail("observation.intruder_features",
+             f"expected one of {', '.join(features)}, found {show(o.intruder_features)}")
     k = o.n_intruders
     if not is_int(k) or k < 1:
         fail("observation.n_intruders",

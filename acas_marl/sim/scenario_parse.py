@@ -24,6 +24,7 @@ from acas_marl.sim.scenario import (
     Airspace,
     Goal,
     HeadingEncoding,
+    IntruderFeatures,
     ObservationParams,
     RelativeStart,
     RewardMode,
@@ -40,6 +41,7 @@ from acas_marl.sim.scenario import (
 FORMAT_VERSION = 1
 
 HEADING_ENCODINGS: tuple[str, ...] = get_args(HeadingEncoding)
+INTRUDER_FEATURES: tuple[str, ...] = get_args(IntruderFeatures)
 REWARD_MODES: tuple[str, ...] = get_args(RewardMode)
 
 TOP_KEYS = (
@@ -349,6 +351,10 @@ class Parser:
             )
         if "n_intruders" in m:
             kwargs["n_intruders"] = self.integer(m["n_intruders"], "observation.n_intruders")
+        if "intruder_features" in m:
+            kwargs["intruder_features"] = self.choice(
+                m["intruder_features"], "observation.intruder_features", INTRUDER_FEATURES
+            )
         for key, unit in (("speed_scale", "m/s, or null"), ("length_scale", "m, or null")):
             if m.get(key) is not None:
                 kwargs[key] = self.number(m[key], f"observation.{key}", unit)

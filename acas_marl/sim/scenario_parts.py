@@ -19,6 +19,7 @@ from acas_marl.sim import limits as lim
 G0 = lim.G0
 
 HeadingEncoding = Literal["paper", "sincos"]
+IntruderFeatures = Literal["paper", "relative"]
 RewardMode = Literal["independent", "shared"]
 
 
@@ -195,6 +196,10 @@ class ObservationParams:
             ``"sincos"`` (sin and cos of both angles: continuous).
         n_intruders: K, the number of intruder triples (d_sep, d_cpa, v_closing) observed,
             ordered by threat and padded.
+        intruder_features: ``"paper"`` (each intruder's d_sep, d_cpa and v_closing: how
+            close it passes and on which side, not where it is) or ``"relative"`` (those, then
+            where it is and where it goes: sin and cos of its bearing from the aircraft's nose
+            and of its heading relative to the aircraft's, and its speed).
         speed_scale: V_max of the normalisers (m/s); ``None``: the scenario's fastest
             aircraft. Fixing it lets one policy see the same features in scenarios with other
             speeds.
@@ -207,6 +212,7 @@ class ObservationParams:
     n_intruders: int = 1
     speed_scale: float | None = None
     length_scale: float | None = None
+    intruder_features: IntruderFeatures = "paper"
 
 
 @dataclass(frozen=True)
