@@ -23,6 +23,7 @@ from acas_marl.evaluation.rare_events import (
     simulator,
 )
 from acas_marl.evaluation.stress import find_failures, replay_scenario
+from acas_marl.evaluation.workers import run_parallel
 from acas_marl.sim.core import COLLISION
 from acas_marl.sim.scenario import paper
 from acas_marl.sim.scenario_io import load_scenario, resolve_scenario, save_scenario
@@ -53,10 +54,49 @@ def test_nominal_distribution_is_the_scenarios() -> None:
     assert np.allclose(nominal.log_density(u, k), sp.log_nominal(u, k))
 
 
-def test_relative_start_is_refused() -> None:
+def test_relative_starts_have_the_scenarios_distribution() -> None:
+    """Nominal (u, k) with the scenario's redraws (weight 1_A / Z) is what it samples."""
     sc = resolve_scenario("random_encounters")
-    with pytest.raises(ValueError, match="relative start"):
-        EncounterSpace(sc)
+    sp = EncounterSpace(sc)
+    assert sp.labels() == ["a0.psi", "a1.t_cpa", "a1.d_cpa", "a1.approach_angle"]
+    n = 20000
+    u, k = sp.nominal().sample(np.random.default_rng(3), n)
+    init, acc = sp.place(u, k)
+    assert 0.4 < acc.mean() < 0.55
+    lt = sp.log_target(u, k, init, acc)
+    assert np.isneginf(lt[~acc]).all() and np.isfinite(lt[acc]).all()
+    w = np.exp(lt[acc])
+    w = w / w.sum()
+    a, b = init[acc], encounters(sc, np.arange(n))
+    n_eff = 1.0 / np.sum(w**2)
+    for c in range(3):  # weighted two-sample Kolmogorov-Smirnov, at the 0.1 % level
+        grid = np.sort(np.concatenate([a[:, 1, c], b[:, 1, c]]))
+        order = np.argsort(a[:, 1, c])
+        cdf_a = np.concatenate([[0.0], np.cumsum(w[order])])[
+            np.searchsorted(a[order, 1, c], grid, side="right")]
+        cdf_b = np.searchsorted(np.sort(b[:, 1, c]), grid, side="right") / n
+        assert np.abs(cdf_a - cdf_b).max() < 1.95 * math.sqrt((n_eff + n) / (n_eff * n))
+    # Z against a plain Monte-Carlo acceptance rate of 10^6 draws (se ~5e-4)
+    row = np.flatnonzero(acc)[:1]
+    s = sc.aircraft[1].start
+    q = np.random.default_rng(5).random((1, 1_000_000, 3))
+    vals = [f.low + q[..., j] * (f.high - f.low)
+            for j, f in enumerate((s.t_cpa, s.d_cpa, s.approach_angle))]
+    mc = sp._relative(1, s, init[row], *vals)[3].mean()
+    assert math.exp(sp.log_z(init[row], k[row])[0]) == pytest.approx(mc, abs=2e-3)
+
+
+def test_estimate_with_relative_starts_agrees_with_crude_monte_carlo() -> None:
+    sc = resolve_scenario("random_encounters")
+    ctrl = baseline_controllers(sc)
+    crude = run_parallel(sc, np.arange(20000), ctrl, workers=1)
+    p = float(np.mean(crude.outcome[:, 0] == COLLISION))
+    se_c = math.sqrt(p * (1 - p) / 20000)
+    run = stratified_estimate(EncounterSpace(sc), simulator(sc, ctrl, workers=1), r_nmac(sc),
+                              3000, np.random.default_rng(0))
+    e = run.estimate
+    assert 0.01 < e.cv < 0.05
+    assert abs(e.p - p) < 4 * math.hypot(e.se, se_c)
 
 
 def _toy(space: EncounterSpace):  # type: ignore[no-untyped-def]

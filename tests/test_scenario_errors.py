@@ -97,7 +97,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "    sped: 40.0\n    r_collision",
         "{file}, line 14: aircraft[1].sped: unknown key 'sped'; did you mean 'speed'? "
         "(expected one of: name, control, speed, a_lat_max, a_lat_max_g, r_collision, start, "
-        "goal)",
+        "goal, turns)",
     ),
     (
         "missing_control",
@@ -203,7 +203,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "control: straight",
         "control: stright",
         "{file}, line 13: aircraft[1].control: unknown policy 'stright': use one of "
-        "['fly_to_goal', 'mdp', 'mvp', 'straight', 'vo'] or an import path 'module:Class'; "
+        "['fly_to_goal', 'mdp', 'mvp', 'straight', 'turns', 'vo'] or an import path 'module:Class'; "
         "did you mean "
         "'straight'? (expected 'learn', a scripted policy or an importable module:Class)",
     ),

@@ -251,15 +251,18 @@ def summarize_run(result: ImportanceRun | StratifiedRun, flown: Flown,
         detail = {"ce_stages": result.ce.history, "proposal": result.ce.proposal.describe()}
         stages = result.ce.history
     crude = est.crude_equivalent()
+    every = result.samples()[0] if isinstance(result, StratifiedRun) else Sample.concat(
+        [result.ce.samples, result.final])
+    n_flown = int(np.isfinite(every.score).sum())
     return {
         "method": f"cross-entropy importance sampling ({args.method})",
         "scenario": flown.scenario.name, "scenario_arg": flown.scenario_arg,
         "applied_settings": flown.applied, "policy_name": flown.policy_name,
         "seed": args.seed, "budget": args.budget, "episodes_total": total,
-        "episodes_ce": n_ce, "r_nmac": result.threshold,
+        "episodes_ce": n_ce, "episodes_flown": n_flown, "r_nmac": result.threshold,
         "estimate": est.to_dict(),
         "crude_mc_equivalent_episodes": crude,
-        "efficiency_vs_crude": None if crude is None else crude / total,
+        "efficiency_vs_crude": None if crude is None else crude / n_flown,
         "ce_reached_nmac": reached, "levels_m": [h["level_m"] for h in stages],
         **detail,
         "coordinates": space_of(flown.scenario).labels(),
@@ -308,7 +311,10 @@ def format_estimate(s: dict[str, Any]) -> str:
         f"  CE stages: {len(s['levels_m'])}, {s['episodes_ce']} episodes, "
         "levels (m): " + ", ".join(f"{v:.2f}" for v in s["levels_m"])
         + ("" if s["ce_reached_nmac"] else "  (NMAC level NOT reached)"),
-        f"  final sample: {e['episodes']} episodes, {e['failures']} with an NMAC",
+        f"  final sample: {e['episodes']} episodes, {e['failures']} with an NMAC"
+        + ("" if s["episodes_flown"] == s["episodes_total"] else
+           f"  ({s['episodes_flown']} of all {s['episodes_total']} draws flown; the others are "
+           "starts the scenario redraws, weight 0)"),
         f"  P(NMAC) = {_num(e['p_nmac'])}  (se {_num(e['se'])}, cv {_num(e['cv'])}, "
         f"relative half-width {_num(e['relative_half_width'])})",
         f"  95 % interval [{_num(lo)}, {_num(hi)}] (normal, importance-weighted)",
@@ -316,7 +322,7 @@ def format_estimate(s: dict[str, Any]) -> str:
         f"{e['ess_failures']:.1f}; largest share of one episode {e['max_weight_share']:.3f}",
         f"  crude Monte Carlo would need {_num(s['crude_mc_equivalent_episodes'], '.3g')} "
         f"episodes for this relative error ({_num(s['efficiency_vs_crude'], '.3g')}x the "
-        f"{s['episodes_total']} flown here)",
+        f"{s['episodes_flown']} flown here)",
         f"  wall {s['wall_s']:.1f} s",
     ]
     lines += [f"  warning: {w}" for w in s["warnings"]]

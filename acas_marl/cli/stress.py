@@ -15,6 +15,7 @@ import json
 import shlex
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,8 @@ from acas_marl.evaluation.engine import primary_aircraft, run_reference
 from acas_marl.evaluation.rare_events import r_nmac, simulator
 from acas_marl.evaluation.stress import find_failures, replay_scenario
 from acas_marl.sim.core import COLLISION
+from acas_marl.sim.policies import check_turns
+from acas_marl.sim.scenario import Scenario, Turns
 from acas_marl.sim.scenario_io import load_scenario, save_scenario
 
 
@@ -40,6 +43,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="directory for failure_J.yaml and stress.json (default ./stress)")
     parser.add_argument("--render", action="store_true",
                         help="also write failure_J.gif for each failure")
+    parser.add_argument("--turns", nargs=2, type=float, default=None,
+                        metavar=("MAX_RATE", "INTERVAL"),
+                        help="let every straight-flying traffic aircraft manoeuvre: turn rates "
+                             "within +-MAX_RATE deg/s, a new one every INTERVAL s, searched "
+                             "with the start parameters (docs/scenarios.md, 'Manoeuvres')")
+
+
+def with_turns(sc: Scenario, max_rate: float, interval: float) -> Scenario:
+    """``sc`` with every aircraft of ``control: straight`` flying ``turns`` (``--turns``)."""
+    straight = [i for i, ac in enumerate(sc.aircraft) if ac.control == "straight"]
+    if not straight:
+        raise UserError(f"--turns: scenario {sc.name!r} has no straight-flying traffic to "
+                        "manoeuvre")
+    aircraft = list(sc.aircraft)
+    for i in straight:
+        aircraft[i] = replace(aircraft[i], control="turns", turns=Turns(max_rate, interval))
+        try:
+            check_turns(aircraft[i], sc)
+        except ValueError as exc:
+            raise UserError(f"--turns {max_rate:g} {interval:g}: {exc}") from None
+    return replace(sc, aircraft=tuple(aircraft))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {args.out}: not a directory")
     flown = fly(args)
+    if args.turns is not None:
+        flown.scenario = with_turns(flown.scenario, *args.turns)
     sc = flown.scenario
     space = space_of(sc)
     if flown.applied:
@@ -99,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
     if not res.failures:
         print("  no NMAC found: raise --budget (the CE levels above show how close it came)")
     summary = {"policy_name": flown.policy_name, "scenario": sc.name, "seed": args.seed,
+               "turns": args.turns, "coordinates": space.labels(),
                "budget": args.budget, "episodes": n, "nmac": int(res.samples.nmac.sum()),
                "ce_stages": res.history, "ce_reached_nmac": res.reached,
                "failures": report, "wall_s": wall}

@@ -1,11 +1,10 @@
 """Rare-event estimation of P(NMAC): the cross-entropy method with importance sampling.
 
-An encounter of a scenario is a deterministic function of a parameter vector: every
-:class:`~acas_marl.sim.scenario.Uniform` value of a start (and of every option of a
-:class:`~acas_marl.sim.scenario.StartChoice`) is one coordinate ``u_j`` in [0, 1] (value =
-``low + u_j (high - low)``), and every choice is one categorical coordinate ``k_c``
-(:class:`EncounterSpace`). Under the nominal distribution the ``u_j`` are independent
-U(0, 1) and ``k_c`` has the scenario's weights, which is exactly the distribution
+An encounter of a scenario is a deterministic function of a parameter vector ``(u, k)``
+(:class:`~acas_marl.evaluation.space.EncounterSpace`: every uniform value of a start, every
+drawn turn rate of a manoeuvre, every choice); under the nominal distribution the ``u_j`` are
+independent U(0, 1) and ``k_c`` has the scenario's weights, which with the acceptance of
+relative starts (:meth:`EncounterSpace.log_target`) is exactly the distribution
 :meth:`Scenario.sample_encounter` draws from (not the same draws: a different generator use).
 
 :func:`cross_entropy` adapts a proposal (:class:`Proposal`: one truncated normal per continuous
@@ -29,268 +28,14 @@ from scipy import stats
 
 from acas_marl.evaluation.controllers import Controller
 from acas_marl.evaluation.engine import primary_aircraft
+from acas_marl.evaluation.space import Choice, Coordinate, EncounterSpace, Proposal, fit
 from acas_marl.evaluation.workers import run_parallel
 from acas_marl.sim.core import COLLISION
-from acas_marl.sim.scenario import RelativeStart, Scenario, StartChoice, StartState, Uniform
+from acas_marl.sim.scenario import Scenario
 
-_FIELDS = ("x", "y", "psi")
-
-
-# --- the parameter space --------------------------------------------------------------------
-@dataclass(frozen=True)
-class Coordinate:
-    """One continuous coordinate: ``field`` of ``aircraft``'s start (option ``option`` of its
-    choice, or -1 without a choice), ``low + u (high - low)``."""
-
-    aircraft: int
-    option: int
-    field: str
-    low: float
-    high: float
-
-    @property
-    def label(self) -> str:
-        opt = "" if self.option < 0 else f"[{self.option}]"
-        return f"a{self.aircraft}{opt}.{self.field}"
-
-
-@dataclass(frozen=True)
-class Choice:
-    """One categorical coordinate: which option of ``aircraft``'s start choice, with the
-    nominal probabilities ``probs``."""
-
-    aircraft: int
-    probs: tuple[float, ...]
-
-    @property
-    def label(self) -> str:
-        return f"a{self.aircraft}.choice"
-
-
-class EncounterSpace:
-    """The encounters of ``scenario`` as a function of ``(u, k)``: ``u`` (n, d) in [0, 1],
-    ``k`` (n, c) integer choices.
-
-    Args:
-        scenario: a scenario whose starts are :class:`StartState` or choices of them.
-
-    Raises:
-        ValueError: a :class:`RelativeStart` (its rejection of starts outside the airspace
-            makes the nominal density unnormalised; not supported yet).
-    """
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.scenario = scenario
-        coords: list[Coordinate] = []
-        choices: list[Choice] = []
-        self._options: list[tuple[StartState, ...]] = []
-        self._choice_of: list[int] = []  # aircraft -> choice column, or -1
-        for i, ac in enumerate(scenario.aircraft):
-            start = ac.start
-            opts = start.options if isinstance(start, StartChoice) else (start,)
-            for o in opts:
-                if isinstance(o, RelativeStart):
-                    raise ValueError(
-                        f"aircraft {ac.name!r}: a relative start (relative_to) is not supported "
-                        "by the rare-event estimator yet; use starts with x, y, psi"
-                    )
-            states = tuple(o for o in opts if isinstance(o, StartState))
-            self._options.append(states)
-            if isinstance(start, StartChoice):
-                n = len(states)
-                w = np.ones(n) if start.weights is None else np.asarray(start.weights, float)
-                self._choice_of.append(len(choices))
-                choices.append(Choice(i, tuple(float(p) for p in w / w.sum())))
-            else:
-                self._choice_of.append(-1)
-            for k, s in enumerate(states):
-                for f in _FIELDS:
-                    v = getattr(s, f)
-                    if isinstance(v, Uniform):
-                        opt = k if isinstance(start, StartChoice) else -1
-                        coords.append(Coordinate(i, opt, f, float(v.low), float(v.high)))
-        self.coords = tuple(coords)
-        self.choices = tuple(choices)
-
-    @property
-    def d(self) -> int:
-        """Continuous coordinates."""
-        return len(self.coords)
-
-    @property
-    def c(self) -> int:
-        """Categorical coordinates."""
-        return len(self.choices)
-
-    def labels(self) -> list[str]:
-        return [c.label for c in self.coords] + [c.label for c in self.choices]
-
-    def option_of(self, k: np.ndarray, aircraft: int) -> np.ndarray:
-        """The option each row flies for ``aircraft`` (0 without a choice), shape (n,)."""
-        col = self._choice_of[aircraft]
-        return np.zeros(k.shape[0], dtype=np.int64) if col < 0 else k[:, col].astype(np.int64)
-
-    def used(self, k: np.ndarray) -> np.ndarray:
-        """Which continuous coordinates each row's encounter depends on, shape (n, d) bool
-        (a coordinate of an option not chosen is drawn but unused)."""
-        out = np.ones((k.shape[0], self.d), dtype=bool)
-        for j, co in enumerate(self.coords):
-            if co.option >= 0:
-                out[:, j] = self.option_of(k, co.aircraft) == co.option
-        return out
-
-    def states(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """Initial states (n, N, 3): x, y (m), psi (deg in [0, 360)), as
-        :meth:`Scenario.sample_encounter` builds them."""
-        u = np.atleast_2d(np.asarray(u, dtype=float))
-        k = np.asarray(k, dtype=np.int64).reshape(u.shape[0], self.c)
-        n = u.shape[0]
-        sc = self.scenario
-        out = np.empty((n, len(sc.aircraft), 3))
-        col = {(co.aircraft, co.option, co.field): j for j, co in enumerate(self.coords)}
-        for i, ac in enumerate(sc.aircraft):
-            opt = self.option_of(k, i)
-            choice = self._choice_of[i] >= 0
-            for o, s in enumerate(self._options[i]):
-                rows = opt == o
-                if not rows.any():
-                    continue
-                vals = []
-                for f in _FIELDS:
-                    v = getattr(s, f)
-                    if isinstance(v, Uniform):
-                        j = col[(i, o if choice else -1, f)]
-                        vals.append(v.low + u[rows, j] * (v.high - v.low))
-                    else:
-                        vals.append(np.full(int(rows.sum()), float(v)))
-                x, y, psi = vals
-                if s.psi_relative_to_goal:
-                    if ac.goal is None:
-                        raise ValueError(f"aircraft {ac.name!r}: psi_relative_to_goal needs a goal")
-                    psi = psi + np.degrees(np.arctan2(ac.goal.y - y, ac.goal.x - x))
-                out[rows, i] = np.stack([x, y, psi % 360.0], axis=1)
-        return out
-
-    def nominal(self) -> Proposal:
-        """The nominal distribution as a proposal (U(0, 1) and the scenario's weights)."""
-        return Proposal(np.full(self.d, _U_MEAN), np.full(self.d, np.inf),
-                        [np.asarray(c.probs) for c in self.choices], defensive=0.0, space=self)
-
-    def log_nominal(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """Log nominal density of each row in (u, k) coordinates (u uniform: the choices only)."""
-        out = np.zeros(np.asarray(u).shape[0])
-        for c, ch in enumerate(self.choices):
-            out += np.log(np.asarray(ch.probs))[k[:, c]]
-        return out
-
-
-# --- the proposal ---------------------------------------------------------------------------
-#: Mean and standard deviation of U(0, 1): where a uniform coordinate's fit starts from.
-_U_MEAN, _U_SD = 0.5, math.sqrt(1.0 / 12.0)
-
-
-@dataclass
-class Proposal:
-    """Independent truncated normals on [0, 1] (mean ``mu_j``, scale ``sigma_j``; ``sigma_j =
-    inf`` is U(0, 1)) per continuous coordinate and categorical ``probs[c]`` per choice, mixed
-    with the nominal distribution: q = defensive p + (1 - defensive) q_adapted.
-
-    A truncated normal keeps its density where a failure region meets the edge of a range (a
-    Beta with a shape above 1 vanishes there, which starves the edge of samples and biases the
-    estimate low). The defensive component bounds every importance weight by 1 / defensive.
-    """
-
-    mu: np.ndarray
-    sigma: np.ndarray
-    probs: list[np.ndarray]
-    defensive: float
-    space: EncounterSpace
-
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        fin = np.isfinite(self.sigma)
-        sig = np.where(fin, self.sigma, 1.0)
-        return fin, (0.0 - self.mu) / sig, (1.0 - self.mu) / sig
-
-    def sample(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """``n`` draws: u (n, d), k (n, c)."""
-        sp = self.space
-        nominal = rng.random(n) < self.defensive
-        u = rng.random((n, sp.d))
-        fin, lo, hi = self._bounds()
-        for j in np.flatnonzero(fin):
-            u[:, j] = stats.truncnorm.rvs(lo[j], hi[j], loc=self.mu[j], scale=self.sigma[j],
-                                          size=n, random_state=rng)
-        u[nominal] = rng.random((int(nominal.sum()), sp.d))
-        k = np.empty((n, sp.c), dtype=np.int64)
-        for c, ch in enumerate(sp.choices):
-            k[:, c] = rng.choice(len(ch.probs), size=n, p=self.probs[c])
-            k[nominal, c] = rng.choice(len(ch.probs), size=int(nominal.sum()), p=ch.probs)
-        return np.clip(u, 0.0, 1.0), k
-
-    def log_adapted(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """Log density of the adapted component over the coordinates each row uses."""
-        used = self.space.used(k)
-        lp = np.zeros_like(u)
-        fin, lo, hi = self._bounds()
-        for j in np.flatnonzero(fin):
-            lp[:, j] = stats.truncnorm.logpdf(u[:, j], lo[j], hi[j], loc=self.mu[j],
-                                              scale=self.sigma[j])
-        out = np.where(used, lp, 0.0).sum(axis=1)
-        for c in range(self.space.c):
-            out += np.log(self.probs[c])[k[:, c]]
-        return np.asarray(out)
-
-    def log_density(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """Log density of the mixture (the coordinates not used integrate out of both parts)."""
-        la = self.log_adapted(u, k)
-        ln = self.space.log_nominal(u, k)
-        if self.defensive <= 0.0:
-            return la
-        return np.logaddexp(math.log(self.defensive) + ln, math.log1p(-self.defensive) + la)
-
-    def describe(self) -> dict[str, Any]:
-        sp = self.space
-        return {
-            "family": "truncated normal on [0, 1] per coordinate, categorical per choice",
-            "defensive": self.defensive,
-            "continuous": [
-                {"coordinate": co.label, "mu": float(self.mu[j]),
-                 "sigma": float(self.sigma[j]) if np.isfinite(self.sigma[j]) else None,
-                 "mu_value": co.low + float(self.mu[j]) * (co.high - co.low),
-                 "sigma_value": float(self.sigma[j]) * (co.high - co.low)
-                 if np.isfinite(self.sigma[j]) else None}
-                for j, co in enumerate(sp.coords)
-            ],
-            "choices": [{"coordinate": ch.label, "probs": [float(p) for p in self.probs[c]]}
-                        for c, ch in enumerate(sp.choices)],
-        }
-
-
-def _fit(prop: Proposal, u: np.ndarray, k: np.ndarray, w: np.ndarray,
-         smoothing: float) -> Proposal:
-    """Weighted mean and standard deviation of the elite rows (each coordinate over the rows
-    that use it), smoothed with the previous ones; weighted choice frequencies likewise."""
-    sp = prop.space
-    used = sp.used(k)
-    mu, sigma = prop.mu.copy(), prop.sigma.copy()
-    for j in range(sp.d):
-        ww = w * used[:, j]
-        if ww.sum() <= 0:
-            continue
-        ww = ww / ww.sum()
-        m = float(np.sum(ww * u[:, j]))
-        sd = math.sqrt(float(np.sum(ww * (u[:, j] - m) ** 2)))
-        m0, sd0 = (mu[j], sigma[j]) if np.isfinite(sigma[j]) else (_U_MEAN, _U_SD)
-        mu[j] = smoothing * m + (1 - smoothing) * m0
-        sigma[j] = max(smoothing * sd + (1 - smoothing) * sd0, 1e-7)
-    probs = []
-    for c, ch in enumerate(sp.choices):
-        f = np.bincount(k[:, c], weights=w, minlength=len(ch.probs))
-        f = f / f.sum() if f.sum() > 0 else prop.probs[c]
-        p = smoothing * f + (1 - smoothing) * prop.probs[c]
-        p = 0.98 * p + 0.02 * np.asarray(ch.probs)  # every option keeps some mass
-        probs.append(p / p.sum())
-    return Proposal(mu, sigma, probs, prop.defensive, sp)
+__all__ = ["CEResult", "Choice", "Coordinate", "EncounterSpace", "Estimate", "ImportanceRun",
+           "Proposal", "Sample", "Simulator", "cross_entropy", "draw", "estimate", "r_nmac",
+           "simulator"]
 
 
 # --- simulation -----------------------------------------------------------------------------
@@ -345,12 +90,17 @@ class Sample:
 
 def draw(space: EncounterSpace, prop: Proposal, sim: Simulator, rng: np.random.Generator,
          n: int, stage: int) -> Sample:
-    """``n`` episodes from ``prop``, flown by ``sim``."""
+    """``n`` draws from ``prop``; the encounters the scenario accepts are flown by ``sim``
+    (a relative start it would redraw has weight 0: no NMAC, score +inf, not flown)."""
     u, k = prop.sample(rng, n)
-    init = space.states(u, k)
-    nmac, score = sim(init)
-    return Sample(np.full(n, stage), u, k, space.log_nominal(u, k), prop.log_density(u, k),
-                  nmac, score, init)
+    init, accepted = space.place(u, k)
+    nmac, score = np.zeros(n, dtype=bool), np.full(n, np.inf)
+    if accepted.all():
+        nmac, score = sim(init)
+    elif accepted.any():
+        nmac[accepted], score[accepted] = sim(init[accepted])
+    return Sample(np.full(n, stage), u, k, space.log_target(u, k, init, accepted),
+                  prop.log_density(u, k), nmac, score, init)
 
 
 @dataclass
@@ -390,14 +140,15 @@ def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
         if n_fail >= enough:
             gamma, elite = threshold, s.nmac
         else:
-            gamma = max(threshold, float(np.quantile(s.score, rho)))
+            finite = np.where(np.isfinite(s.score), s.score, 1e300)  # not flown: +inf
+            gamma = max(threshold, float(np.quantile(finite, rho)))
             elite = (s.score <= gamma) | s.nmac
         levels.append(gamma)
         history.append({"stage": t, "episodes": n_stage, "level_m": gamma,
                         "nmac": n_fail, "elite": int(elite.sum())})
         if not elite.any():
             break
-        prop = _fit(prop, s.u[elite], s.k[elite], s.weight[elite], smoothing)
+        prop = fit(prop, s.u[elite], s.k[elite], s.weight[elite], smoothing)
         prop.defensive = defensive
         if n_fail >= enough:
             reached = True

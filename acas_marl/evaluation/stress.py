@@ -5,8 +5,10 @@
 from the adapted proposal; every NMAC found is ranked by its nominal log density (the most
 likely first; in a scenario of uniform draws all encounters of one choice are equally likely,
 and ties go to the deepest intrusion, the smallest minimum separation, which also replays with
-the most margin). :func:`replay_scenario` turns a failure into a scenario with fixed start
-states, which ``acas-marl render --scenario FILE`` replays.
+the most margin). The parameters searched are the scenario's start draws and, for traffic that
+flies a ``turns`` manoeuvre, its turn rates. :func:`replay_scenario` turns a failure into a
+scenario with fixed start states (and fixed turn rates), which ``acas-marl render --scenario
+FILE`` replays.
 """
 
 from __future__ import annotations
@@ -48,6 +50,9 @@ class Failure:
             | {c.label: int(self.k[j]) for j, c in enumerate(space.choices)},
             "initial_states": {ac.name: {"x": float(self.init[i, 0]), "y": float(self.init[i, 1]),
                                          "psi": float(self.init[i, 2])}
+                               | ({} if ac.turns is None else {"turn_rates": [
+                                   float(r) for r in self.init[i, 5 : 5 + ac.turns.segments(
+                                       sc.t_episode)]]})
                                for i, ac in enumerate(sc.aircraft)},
         }
 
@@ -105,11 +110,15 @@ def find_failures(space: EncounterSpace, sim: Simulator, threshold: float, budge
 
 def replay_scenario(scenario: Scenario, init: np.ndarray, name: str,
                     description: str = "") -> Scenario:
-    """``scenario`` with every aircraft starting at ``init`` (N, 3) exactly: fixed x, y, psi
-    (absolute headings), so every seed replays the same encounter."""
+    """``scenario`` with every aircraft starting at ``init`` (N, C) exactly: fixed x, y, psi
+    (absolute headings), and a manoeuvre's turn rates fixed (``turns.rates``, columns 5 on),
+    so every seed replays the same encounter."""
     aircraft = tuple(
         replace(ac, start=StartState(x=float(init[i, 0]), y=float(init[i, 1]),
-                                     psi=float(init[i, 2])))
+                                     psi=float(init[i, 2])),
+                turns=None if ac.turns is None else replace(
+                    ac.turns, rates=tuple(float(r) for r in init[i, 5 : 5 + ac.turns.segments(
+                        scenario.t_episode)])))
         for i, ac in enumerate(scenario.aircraft)
     )
     return replace(scenario, name=name, aircraft=aircraft,

@@ -137,10 +137,12 @@ OUTPUT_FIELDS: tuple[str, ...] = (
 )
 
 #: Keys of :meth:`Core.policy_input` besides ``OUTPUT_FIELDS``: every aircraft's state, shape
-#: (E, N) (``traffic_psi`` in degrees, ``traffic_status`` the status codes), and ``slot``, shape
-#: (E,), the row's encounter slot in the core.
+#: (E, N) (``traffic_psi`` in degrees, ``traffic_status`` the status codes), ``slot``, shape
+#: (E,), the row's encounter slot in the core, and ``turn_rates``, shape (E, K), the aircraft's
+#: turn rates of this encounter (deg/s per interval of its ``turns`` manoeuvre; K =
+#: ``Scenario.turn_columns``, at least 1, zeros without a manoeuvre).
 TRAFFIC_FIELDS: tuple[str, ...] = (
-    "traffic_x", "traffic_y", "traffic_psi", "traffic_status", "slot",
+    "traffic_x", "traffic_y", "traffic_psi", "traffic_status", "slot", "turn_rates",
 )
 
 #: Names of the per-episode accumulators, in order.
@@ -803,16 +805,20 @@ class Core:
         self._flags = np.zeros(N, dtype=np.int64)
         self._hit = np.zeros(N, dtype=np.int64)
         self._policy_inputs: dict[int, dict[str, np.ndarray]] = {}
+        #: each encounter's turn rates (deg/s), columns 5 on of its initial-state row
+        self.turn_rates = np.zeros((E, N, max(1, scenario.turn_columns)))
 
     def reset(self, init: np.ndarray, idx: np.ndarray | None = None) -> None:
         """Start encounters ``idx`` (default: all) from ``init`` of shape (len(idx), N, C):
         C = 3 (x, y, psi) or 5 (x, y, psi, speed, flies), the rows of
-        :meth:`Scenario.sample_encounter`; 5 where the scenario draws speeds."""
+        :meth:`Scenario.sample_encounter`; 5 where the scenario draws speeds, 5 + K where an
+        aircraft manoeuvres (K turn rates, kept in :attr:`turn_rates`)."""
         if idx is None:
             idx = np.arange(self.n_encounters, dtype=np.int64)
         idx = np.asarray(idx, dtype=np.int64)
         init = np.asarray(init, dtype=np.float64)
-        cols = (5,) if self.scenario.encounter_columns == 5 else (3, 5)
+        C = self.scenario.encounter_columns
+        cols = (C,) if C >= 5 else (3, 5)
         if init.ndim != 3 or init.shape[:2] != (idx.shape[0], self.n_aircraft) or (
             init.shape[2] not in cols
         ):
@@ -834,6 +840,8 @@ class Core:
             self._order,
             self._vel,
         )
+        if C > 5:
+            self.turn_rates[idx] = init[:, :, 5:]
 
     def step(self, actions: np.ndarray) -> None:
         """Advance every live encounter; ``actions`` has shape (E, N), values in [-1, 1]."""
@@ -868,7 +876,8 @@ class Core:
     def policy_input(self, index: int) -> dict[str, np.ndarray]:
         """Views of aircraft ``index``'s raw outputs, name -> array of shape (E,), for policies,
         and the :data:`TRAFFIC_FIELDS`: every aircraft's ``x``, ``y``, ``psi`` (deg) and status,
-        shape (E, N), and each row's encounter slot, shape (E,) (the scripted avoiders of
+        shape (E, N), each row's encounter slot, shape (E,), and the aircraft's turn rates of
+        the encounter, ``turn_rates`` (E, K) (``control: turns``; the scripted avoiders of
         :mod:`acas_marl.sim.avoiders` need the other aircraft's states; a policy that remembers
         across steps keys its memory by slot and starts afresh where ``t`` is 0).
 
@@ -882,5 +891,6 @@ class Core:
             views["traffic_psi"] = self.O[:, :, O_PSI]
             views["traffic_status"] = self.status
             views["slot"] = np.arange(self.n_encounters, dtype=np.int64)
+            views["turn_rates"] = self.turn_rates[:, index, :]
             self._policy_inputs[index] = views
         return views

@@ -7,7 +7,8 @@ and returns actions of shape (B,) in [-1, 1] (the fraction of the lateral-accele
 
 Write a new one by subclassing :class:`Policy`. A scenario's ``control`` names it by:
 
-- a short name of :data:`POLICIES` (acas_marl's own: ``straight``, ``fly_to_goal``) or of
+- a short name of :data:`POLICIES` (acas_marl's own: ``straight``, ``fly_to_goal``,
+  ``turns``) or of
   :data:`AVOIDERS` (the scripted avoiders ``mvp``, ``vo``, ``mdp``: docs/baselines.md);
 - the name of an entry point in the group ``acas_marl.policies`` of a package you installed
   (``[project.entry-points."acas_marl.policies"] my_avoider = "my_pkg.avoid:MyAvoider"``),
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import math
 import os
 import sys
 from collections.abc import Mapping
@@ -30,7 +32,7 @@ from importlib import metadata
 import numpy as np
 
 from acas_marl.errors import ScenarioError, UserError
-from acas_marl.sim.scenario import AircraftSpec, Scenario
+from acas_marl.sim.scenario import AircraftSpec, Scenario, Uniform
 
 #: Entry-point group of the scripted policies that installed packages provide.
 ENTRY_POINT_GROUP = "acas_marl.policies"
@@ -97,8 +99,68 @@ class FlyToGoal(Policy):
         return np.clip(a_lat / self.aircraft.a_lat_max, -1.0, 1.0)
 
 
+class Turns(Policy):
+    """A bounded manoeuvre (``control: turns``): the aircraft's ``turns`` turn rates, each
+    flown for its interval (a_lat = V omega, |omega| <= ``max_rate``, within the aircraft's
+    limit). The rates come with the encounter (``info["turn_rates"]``, drawn from the
+    encounter's seeded generator or fixed in the file: docs/scenarios.md, "Manoeuvres")."""
+
+    def bind(self, aircraft: AircraftSpec, scenario: Scenario) -> None:
+        check_turns(aircraft, scenario)
+        assert aircraft.turns is not None
+        self.last = aircraft.turns.segments(scenario.t_episode) - 1
+        super().bind(aircraft, scenario)
+
+    def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
+        ac = self.aircraft
+        assert ac is not None and ac.turns is not None, "Turns.act called before bind()"
+        rates = np.asarray(info["turn_rates"])
+        t = np.asarray(info["t"])
+        k = np.clip(np.floor(t / ac.turns.interval + 1e-9).astype(np.int64), 0, self.last)
+        omega = np.radians(rates[np.arange(rates.shape[0]), k])
+        return np.clip(ac.speed_fixed * omega / ac.a_lat_max, -1.0, 1.0)
+
+
+#: Most intervals of one manoeuvre (columns of an encounter row).
+MAX_TURN_SEGMENTS = 1000
+
+
+def check_turns(aircraft: AircraftSpec, scenario: Scenario) -> None:
+    """Raise ``ValueError`` (one line) unless ``aircraft``'s ``turns`` manoeuvre can be flown:
+    a fixed speed, ``0 < max_rate`` within the aircraft's turn limit a_lat_max / V, ``dt <=
+    interval``, at most :data:`MAX_TURN_SEGMENTS` intervals, and fixed ``rates`` (if any) one
+    per interval with ``|rate| <= max_rate``."""
+    tr, name = aircraft.turns, aircraft.name
+    if tr is None:
+        raise ValueError(f"aircraft {name!r}: control 'turns' needs a turns mapping "
+                         "(max_rate, interval)")
+    if isinstance(aircraft.speed, Uniform):
+        raise ValueError(f"aircraft {name!r}: turns needs a fixed speed, found a speed range")
+    limit = math.degrees(aircraft.a_lat_max / float(aircraft.speed))
+    if not (math.isfinite(tr.max_rate) and 0 < tr.max_rate <= limit * (1 + 1e-12)):
+        raise ValueError(f"aircraft {name!r}: turns.max_rate must lie in (0, {limit:.6g}] deg/s "
+                         f"(a_lat_max / speed), found {tr.max_rate!r}")
+    if not (math.isfinite(tr.interval) and tr.interval >= scenario.dt):
+        raise ValueError(f"aircraft {name!r}: turns.interval must be a number of seconds >= dt "
+                         f"({scenario.dt:g} s), found {tr.interval!r}")
+    n = tr.segments(scenario.t_episode)
+    if n > MAX_TURN_SEGMENTS:
+        raise ValueError(f"aircraft {name!r}: turns.interval {tr.interval:g} s gives {n} "
+                         f"intervals in {scenario.t_episode:g} s; at most {MAX_TURN_SEGMENTS}")
+    if tr.rates is not None:
+        if len(tr.rates) != n:
+            raise ValueError(f"aircraft {name!r}: turns.rates must hold {n} rates (one per "
+                             f"{tr.interval:g} s of the {scenario.t_episode:g} s episode), "
+                             f"found {len(tr.rates)}")
+        bad = [r for r in tr.rates if not (math.isfinite(r) and abs(r) <= tr.max_rate)]
+        if bad:
+            raise ValueError(f"aircraft {name!r}: turns.rates must lie in [-max_rate, max_rate] "
+                             f"= [{-tr.max_rate:g}, {tr.max_rate:g}] deg/s, found {bad[0]!r}")
+
+
 #: Short names a scenario may use for ``control``.
-POLICIES: dict[str, type[Policy]] = {"straight": StraightFlight, "fly_to_goal": FlyToGoal}
+POLICIES: dict[str, type[Policy]] = {"straight": StraightFlight, "fly_to_goal": FlyToGoal,
+                                     "turns": Turns}
 #: acas_marl's scripted avoiders (docs/baselines.md), short name -> ``module:Class``. They
 #: subclass :class:`Policy`, so this module cannot import them; :func:`policy_class` imports
 #: one (acas_marl's own code, no trust needed) when a scenario names it.

@@ -41,6 +41,7 @@ from acas_marl.sim.scenario_parts import (
     StartOption,
     StartState,
     TrafficCount,
+    Turns,
     Uniform,
     Value,
     _draw,
@@ -51,8 +52,8 @@ __all__ = [
     "BUILTIN", "G0", "AircraftSpec", "Airspace", "Goal", "HeadingEncoding", "IntruderFeatures",
     "ObservationParams",
     "RelativeStart", "RewardMode", "RewardParams", "Scenario", "StartChoice", "StartOption",
-    "StartState", "TrafficCount", "Uniform", "UnknownOverrideError", "Value", "check_limits",
-    "paper", "value_range",
+    "StartState", "TrafficCount", "Turns", "Uniform", "UnknownOverrideError", "Value",
+    "check_limits", "paper", "value_range",
 ]
 
 
@@ -85,9 +86,20 @@ class Scenario:
         return float(d) if d is not None else self.airspace.diagonal
 
     @property
+    def turn_columns(self) -> int:
+        """Turn-rate columns of an encounter row: the most intervals of any aircraft's
+        :class:`Turns` manoeuvre (0 without one)."""
+        return max((a.turns.segments(self.t_episode) for a in self.aircraft
+                    if a.turns is not None), default=0)
+
+    @property
     def encounter_columns(self) -> int:
-        """Columns of :meth:`sample_encounter`'s rows: 3 (x, y, psi) when every speed is fixed
-        and every aircraft flies, else 5 (x, y, psi, speed, flies)."""
+        """Columns of :meth:`sample_encounter`'s rows: 3 (x, y, psi) when every speed is fixed,
+        every aircraft flies and none manoeuvres, else 5 (x, y, psi, speed, flies), followed
+        where an aircraft manoeuvres by its :attr:`turn_columns` turn rates (deg/s, 0 for the
+        aircraft that do not)."""
+        if self.turn_columns:
+            return 5 + self.turn_columns
         drawn = any(isinstance(a.speed, Uniform) for a in self.aircraft)
         return 5 if drawn or self.traffic_count is not None else 3
 
@@ -215,9 +227,15 @@ class Scenario:
                 speeds[i] = _draw(ac.speed, rng)
                 x, y, psi = self._start_state(ac, start, rng)
             out[i, :3] = (x, y, psi)
-            if n_cols == 5:
+            if n_cols >= 5:
                 out[i, 3] = speeds[i]
                 out[i, 4] = flies[i]
+        if n_cols > 5:
+            out[:, 5:] = 0.0
+            for i, ac in enumerate(self.aircraft):
+                if ac.turns is not None:
+                    rates = ac.turns.draw(self.t_episode, rng)
+                    out[i, 5 : 5 + rates.shape[0]] = rates
         return out
 
     @staticmethod

@@ -265,6 +265,11 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
                 },
             }
         )
+        if ac.turns is not None:
+            t = ac.turns
+            aircraft[-1]["turns"] = {"max_rate": float(t.max_rate), "interval": float(t.interval)}
+            if t.rates is not None:
+                aircraft[-1]["turns"]["rates"] = _Flow(float(r) for r in t.rates)
     r = sc.reward
     out: dict[str, Any] = {
         "version": FORMAT_VERSION,

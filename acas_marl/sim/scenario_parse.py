@@ -33,6 +33,7 @@ from acas_marl.sim.scenario import (
     StartChoice,
     StartState,
     TrafficCount,
+    Turns,
     Uniform,
     Value,
 )
@@ -68,7 +69,9 @@ AIRCRAFT_KEYS = (
     "r_collision",
     "start",
     "goal",
+    "turns",
 )
+TURNS_KEYS = ("max_rate", "interval", "rates")
 STATE_KEYS = ("x", "y", "psi", "psi_relative_to_goal")
 CHOICE_KEYS = ("choice", "weights")
 RELATIVE_KEYS = ("relative_to", "t_cpa", "d_cpa", "approach_angle")
@@ -385,7 +388,18 @@ class Parser:
             kwargs["goal"] = Goal(
                 **{k: self.number(v, f"{path}.goal.{k}", "m") for k, v in g.items()}
             )
+        if m.get("turns") is not None:
+            kwargs["turns"] = self.turns(m["turns"], f"{path}.turns")
         return AircraftSpec(**kwargs)
+
+    def turns(self, data: Any, path: str) -> Turns:
+        m = self.mapping(data, path, TURNS_KEYS, ("max_rate", "interval"), "a mapping or null")
+        rates = None
+        if m.get("rates") is not None:
+            r = self.sequence(m["rates"], f"{path}.rates", "a list of turn rates (deg/s)")
+            rates = tuple(self.number(v, f"{path}.rates[{i}]", "deg/s") for i, v in enumerate(r))
+        return Turns(max_rate=self.number(m["max_rate"], f"{path}.max_rate", "deg/s"),
+                     interval=self.number(m["interval"], f"{path}.interval", "s"), rates=rates)
 
     def start(self, data: Any, path: str, nested: bool = False) -> Any:
         if isinstance(data, Mapping) and "choice" in data and not nested:

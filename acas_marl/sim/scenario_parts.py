@@ -107,6 +107,32 @@ class Goal:
 
 
 @dataclass(frozen=True)
+class Turns:
+    """A bounded manoeuvre for a scripted aircraft (``control: turns``): piecewise-constant turn
+    rates (deg/s, positive counter-clockwise), one per ``interval`` seconds from the start.
+
+    Without ``rates`` each encounter draws its own, ``U(-max_rate, max_rate)`` per interval, from
+    the encounter's generator (after every start, so the starts are those of the same scenario
+    without the manoeuvre); with ``rates`` (one per interval, each ``|rate| <= max_rate``)
+    every encounter flies those, which is how a found manoeuvre is written to replay.
+    """
+
+    max_rate: float
+    interval: float
+    rates: tuple[float, ...] | None = None
+
+    def segments(self, t_episode: float) -> int:
+        """Intervals an episode of ``t_episode`` seconds starts: ceil(t_episode / interval)."""
+        return max(1, math.ceil(t_episode / self.interval - 1e-9))
+
+    def draw(self, t_episode: float, rng: np.random.Generator) -> np.ndarray:
+        """The turn rates of one encounter (deg/s), shape (segments,)."""
+        if self.rates is not None:
+            return np.asarray(self.rates, dtype=float)
+        return rng.uniform(-self.max_rate, self.max_rate, self.segments(t_episode))
+
+
+@dataclass(frozen=True)
 class AircraftSpec:
     """One aircraft.
 
@@ -120,6 +146,8 @@ class AircraftSpec:
         start: start state, a start relative to an earlier aircraft's track, or a choice
             among them.
         goal: waypoint, or ``None`` for an aircraft that only flies (the paper's traffic).
+        turns: the manoeuvre of an aircraft with ``control: turns`` (:class:`Turns`), else
+            ``None``.
     """
 
     name: str
@@ -129,6 +157,7 @@ class AircraftSpec:
     a_lat_max: float = 4.0 * G0
     r_collision: float = 9.6
     goal: Goal | None = None
+    turns: Turns | None = None
 
     @property
     def speed_max(self) -> float:

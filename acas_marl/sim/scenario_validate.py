@@ -15,7 +15,14 @@ import numpy as np
 
 from acas_marl.sim.authors_code import check_authors_code
 from acas_marl.sim.limits import show
-from acas_marl.sim.policies import POLICIES, FlyToGoal, UntrustedCodeError, policy_class
+from acas_marl.sim.policies import (
+    POLICIES,
+    FlyToGoal,
+    Turns,
+    UntrustedCodeError,
+    check_turns,
+    policy_class,
+)
 from acas_marl.sim.scenario import (
     RelativeStart,
     Scenario,
@@ -102,6 +109,8 @@ def validate(sc: Scenario, ctx: Context, trust: bool | None = None) -> Scenario:
         if ac.goal is not None:
             _check_inside(ctx, f"{p}.goal.x", ac.goal.x, w, "x", "goal")
             _check_inside(ctx, f"{p}.goal.y", ac.goal.y, h, "y", "goal")
+        if ac.control == "learn" and ac.turns is not None:
+            ctx.fail(f"{p}.turns", "found turns for a learning aircraft; expected control: turns")
         if ac.control != "learn":
             try:
                 cls = policy_class(ac.control, trust=trust)
@@ -114,6 +123,14 @@ def validate(sc: Scenario, ctx: Context, trust: bool | None = None) -> Scenario:
                     f"{exc}{hint} (expected 'learn', a scripted policy or an importable "
                     "module:Class)",
                 )
+            if ac.turns is not None or issubclass(cls, Turns):
+                if not issubclass(cls, Turns):
+                    ctx.fail(f"{p}.turns", f"found turns for control {ac.control!r}; expected "
+                             "control: turns (or no turns)")
+                try:
+                    check_turns(ac, sc)
+                except ValueError as exc:
+                    ctx.fail(f"{p}.turns", str(exc).partition(": ")[2])
             if issubclass(cls, FlyToGoal) and ac.goal is None:
                 ctx.fail(
                     f"{p}.control",
