@@ -203,8 +203,8 @@ CASES: list[tuple[str, str, str, str]] = [
         "control: straight",
         "control: stright",
         "{file}, line 13: aircraft[1].control: unknown policy 'stright': use one of "
-        "['fly_to_goal', 'mdp', 'mvp', 'straight', 'turns', 'vo'] or an import path 'module:Class'; "
-        "did you mean "
+        "['fly_to_goal', 'mdp', 'mvp', 'straight', 'turns', 'vo'] or an import path "
+        "'module:Class'; did you mean "
         "'straight'? (expected 'learn', a scripted policy or an importable module:Class)",
     ),
     (
