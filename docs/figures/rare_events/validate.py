@@ -1,11 +1,14 @@
 """Validation of acas-marl estimate against brute force (docs/rare_events.md#validation).
 
-    python docs/figures/rare_events/validate.py [--repeats R] [--quick]
+    python docs/figures/rare_events/validate.py [--repeats R] [--cases NAME ...] [--plot-only]
 
 For each case (policy, scenario): a crude Monte-Carlo run of 10^6 nominal encounters through
 the same parametrisation and engine (seed 12345; cached in brute_CASE.json), then R
 stratified importance-sampling runs (acas-marl estimate's default; seeds 0 .. R-1) at a
-fixed budget; writes validation.json and validation.png beside this file.
+fixed budget; writes validation.json and validation.png beside this file. Every IS run is
+appended to results/rare_events_validation/runs_CASE.jsonl (--work) as it finishes, with
+its strata's moments of w I (other intervals are computed from them), so a killed run resumes
+where it stopped.
 """
 
 from __future__ import annotations
@@ -19,11 +22,18 @@ from pathlib import Path
 import numpy as np
 
 from acas_marl.evaluation.controllers import load_policy
-from acas_marl.evaluation.engine import baseline_controllers, policy_controllers
+from acas_marl.evaluation.engine import (
+    baseline_controllers,
+    policy_controllers,
+    primary_aircraft,
+    scripted_controllers,
+)
 from acas_marl.evaluation.importance import stratified_estimate
 from acas_marl.evaluation.rare_events import EncounterSpace, draw, r_nmac, simulator
 from acas_marl.evaluation.stats import clopper_pearson
+from acas_marl.evaluation.workers import run_parallel
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
+from acas_marl.sim.core import COLLISION
 
 HERE = Path(__file__).resolve().parent
 #: name -> (policy, scenario or None, IS budget)
@@ -31,7 +41,11 @@ CASES = {
     "straight_paper": ("baseline", None, 5_000),
     "pretrained_psi4": ("pretrained", str(HERE / "paper_psi4.yaml"), 10_000),
     "pretrained_paper": ("pretrained", None, 50_000),
+    "straight_random": ("baseline", "random_encounters", 5_000),
+    "vo_random": ("vo", "random_encounters", 10_000),
 }
+#: Brute-force encounters of each case (default --brute).
+BRUTE = {"vo_random": 500_000}
 
 
 def setup(policy: str, scenario: str | None):  # type: ignore[no-untyped-def]
@@ -42,11 +56,13 @@ def setup(policy: str, scenario: str | None):  # type: ignore[no-untyped-def]
     sc, _ = scenario_for(scenario, pol)
     if scenario is not None:
         sc, _ = apply_policy_settings(sc, pol)
-    if pol.path is None:
+    if pol.kind == "scripted":
+        ctrl = scripted_controllers(sc, policy)
+    elif pol.path is None:
         ctrl = baseline_controllers(sc)
     else:
         ctrl = policy_controllers(sc, load_policy(pol.path, sc))
-    return sc, EncounterSpace(sc), simulator(sc, ctrl)
+    return sc, EncounterSpace(sc), simulator(sc, ctrl), ctrl
 
 
 def brute(name: str, n: int) -> dict[str, float]:
@@ -54,36 +70,114 @@ def brute(name: str, n: int) -> dict[str, float]:
     if path.is_file():
         return json.loads(path.read_text())  # type: ignore[no-any-return]
     policy, scenario, _ = CASES[name]
-    _, sp, sim = setup(policy, scenario)
+    sc, sp, sim, ctrl = setup(policy, scenario)
     t = time.perf_counter()
     k = 0
     rng = np.random.default_rng(12345)
-    for _ in range(n // 100_000):
-        k += int(draw(sp, sp.nominal(), sim, rng, 100_000, 0).nmac.sum())
+    for c in range(n // 100_000):
+        if sp.relative:  # the scenario's own sampler (its redraws): reset seeds 10^8 + i
+            seeds = 100_000_000 + np.arange(c * 100_000, (c + 1) * 100_000)
+            res = run_parallel(sc, seeds, ctrl)
+            k += int(np.sum(res.outcome[:, primary_aircraft(sc)] == COLLISION))
+        else:
+            k += int(draw(sp, sp.nominal(), sim, rng, 100_000, 0).nmac.sum())
     lo, hi = clopper_pearson(k, n)
     out = {"episodes": n, "nmac": k, "p_nmac": k / n, "ci95": [lo, hi],
+           "sampler": "scenario (reset seeds 10^8 + i)" if sp.relative else "parametrisation",
            "wall_s": time.perf_counter() - t}
     path.write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def moments(y: np.ndarray) -> dict[str, float]:
+    """n, mean, sd and skewness of one stratum's w I (for intervals computed afterwards)."""
+    from scipy import stats
+
+    sd = float(y.std(ddof=1))
+    return {"n": int(y.shape[0]), "mean": float(y.mean()), "sd": sd,
+            "skew": float(stats.skew(y)) if sd > 0 else 0.0}
+
+
+def is_runs(name: str, repeats: int, work: Path) -> list[dict]:  # type: ignore[type-arg]
+    """IS runs of seeds 0 .. repeats-1, resumed from WORK/runs_NAME.jsonl."""
+    policy, scenario, budget = CASES[name]
+    work.mkdir(parents=True, exist_ok=True)
+    path = work / f"runs_{name}.jsonl"
+    runs = [json.loads(line) for line in path.read_text().splitlines()] if path.is_file() else []
+    done = {r["seed"] for r in runs}
+    if all(s in done for s in range(repeats)):
+        return [r for r in runs if r["seed"] < repeats]
+    sc, sp, sim, _ = setup(policy, scenario)
+    with open(path, "a") as f:
+        for seed in range(repeats):
+            if seed in done:
+                continue
+            t = time.perf_counter()
+            r = stratified_estimate(sp, sim, r_nmac(sc), budget, np.random.default_rng(seed))
+            e = r.estimate
+            row = {"seed": seed, **e.to_dict(), "wall_s": time.perf_counter() - t,
+                   "ce_reached": r.reached, "crude_equivalent": e.crude_equivalent(),
+                   "given_stratum": [x.estimate.p for x in r.runs],
+                   "flown": int(np.isfinite(r.samples()[0].score).sum()),
+                   "p_strata": [st.prob for st in r.strata],
+                   "strata_moments": [moments(x.final.weight * x.final.nmac) for x in r.runs]}
+            runs.append(row)
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+    return sorted(runs, key=lambda r: r["seed"])[:repeats]
+
+
+def coverage(runs: list[dict], bf: dict[str, float]) -> dict[str, object]:  # type: ignore[type-arg]
+    """How often the runs' 95 % intervals cover, with a Clopper-Pearson interval of each count.
+
+    ``point``: the normal interval p -+ 1.96 se covers the brute-force value; ``expected_point``:
+    the count a calibrated interval would reach there, sum_r (2 Phi(1.96 se_r / sqrt(se_r^2 +
+    se_bf^2)) - 1), as the brute force is itself uncertain (se_bf from its binomial count);
+    ``consistent``: |p - p_bf| <= 1.96 sqrt(se^2 + se_bf^2), the test of agreement that a
+    calibrated se passes 95 % of the time whatever the brute force's own error; ``pooled``: the
+    same against the mean of the other runs (se: their sd / sqrt(R - 1)), the reference with the
+    smallest error where the brute force saw few NMACs; ``log_point``: the log-scale interval
+    p exp(-+1.96 cv) covers the brute-force value."""
+    from scipy import stats
+
+    p_bf, n_bf = bf["p_nmac"], bf["episodes"]
+    se_bf = math.sqrt(p_bf * (1 - p_bf) / n_bf)
+    p = np.array([r["p_nmac"] for r in runs])
+    se = np.array([r["se"] for r in runs])
+    R = len(runs)
+    z = 1.959963984540054
+    others = (p.sum() - p) / (R - 1)
+    sd_others = np.array([np.delete(p, i).std(ddof=1) for i in range(R)]) / math.sqrt(R - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cv = np.where(p > 0, se / p, np.inf)
+    counts = {
+        "point": int(np.sum(np.abs(p - p_bf) <= z * se)),
+        "consistent": int(np.sum(np.abs(p - p_bf) <= z * np.hypot(se, se_bf))),
+        "pooled": int(np.sum(np.abs(p - others) <= z * np.hypot(se, sd_others))),
+        "log_point": int(np.sum((p * np.exp(-z * cv) <= p_bf) & (p_bf <= p * np.exp(z * cv)))),
+    }
+    out: dict[str, object] = {"runs": R, "se_brute_force": se_bf,
+                              "expected_point": float(np.sum(
+                                  2 * stats.norm.cdf(z * se / np.hypot(se, se_bf)) - 1))}
+    for key, k in counts.items():
+        out[key] = k
+        out[f"{key}_ci95"] = list(clopper_pearson(k, R))
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--brute", type=int, default=1_000_000)
+    ap.add_argument("--brute", type=int, default=None,
+                    help="brute-force encounters (default 10^6, vo_random 5 x 10^5)")
+    ap.add_argument("--cases", nargs="*", default=list(CASES))
+    ap.add_argument("--work", type=Path, default=Path("results/rare_events_validation"))
     args = ap.parse_args()
     report = {}
-    for name, (policy, scenario, budget) in CASES.items():
-        bf = brute(name, args.brute)
-        sc, sp, sim = setup(policy, scenario)
-        runs = []
-        for seed in range(args.repeats):
-            t = time.perf_counter()
-            r = stratified_estimate(sp, sim, r_nmac(sc), budget, np.random.default_rng(seed))
-            e = r.estimate
-            runs.append({"seed": seed, **e.to_dict(), "wall_s": time.perf_counter() - t,
-                         "ce_reached": r.reached, "crude_equivalent": e.crude_equivalent(),
-                         "given_stratum": [x.estimate.p for x in r.runs]})
+    for name in args.cases:
+        policy, scenario, budget = CASES[name]
+        bf = brute(name, args.brute or BRUTE.get(name, 1_000_000))
+        runs = is_runs(name, args.repeats, args.work)
         p = bf["p_nmac"]
         covered = sum(r["p_nmac_ci95"][0] <= p <= r["p_nmac_ci95"][1] for r in runs)
         lo_b, hi_b = bf["ci95"]
@@ -96,6 +190,8 @@ def main() -> None:
             "policy": policy, "scenario": scenario or "paper", "budget": budget,
             "brute_force": bf, "repeats": len(runs),
             "covering_brute_force_point": covered, "overlapping_brute_force_interval": overlap,
+            "coverage": coverage(runs, bf),
+            "mean_flown": float(np.mean([r.get("flown", budget) for r in runs])),
             "mean_estimate": float(ests.mean()), "relative_sd_across_runs": rel_sd,
             "median_reported_cv": float(np.median([r["cv"] or np.nan for r in runs])),
             "crude_relative_error_same_budget": crude_rel,
