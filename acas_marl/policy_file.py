@@ -196,3 +196,24 @@ def load_trusted(path: str | Path) -> Any:
         raise UserError(f"policy file {str(p)!r} is not a loadable Stable-Baselines3 "
                         f"{info.algorithm} model ({one_line(f'{type(exc).__name__}: {exc}', 160)})"
                         ) from None
+
+
+#: The ``format`` in the ``architecture.json`` of a MAPPO / IPPO policy file
+#: (:func:`acas_marl.training.mappo.save_policy`), which is not an SB3 zip.
+MAPPO_POLICY_FORMAT = "acas_marl.mappo/1"
+
+
+def is_mappo_policy(path: str | Path) -> bool:
+    """Whether ``path`` is a MAPPO / IPPO policy file (a zip whose ``architecture.json``
+    names :data:`MAPPO_POLICY_FORMAT`); reads that JSON member only."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            if "architecture.json" not in z.namelist():
+                return False
+            data = json.loads(z.read("architecture.json"))
+    except (OSError, zipfile.BadZipFile, ValueError, RecursionError):
+        return False
+    return isinstance(data, dict) and data.get("format") == MAPPO_POLICY_FORMAT

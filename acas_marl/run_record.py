@@ -49,6 +49,9 @@ STATE = "state.json"
 SCENARIO = "scenario.yaml"
 BEST_MODEL = "best_model.zip"
 FINAL_MODEL = "final_model.zip"
+#: A MAPPO / IPPO run's policies (acas_marl.training.mappo_run).
+MAPPO_BEST = "best_policy.mappo.zip"
+MAPPO_FINAL = "final_policy.mappo.zip"
 CHECKPOINTS = "checkpoints"
 EVALUATIONS = "evaluations.csv"
 TRAIN_SUMMARY = "train_summary.json"
@@ -165,13 +168,14 @@ class RunDirectory:
     def policy(self) -> Path:
         """The policy a user means by the run: its best model, else its final one, else its
         newest checkpoint (a run interrupted before any evaluation)."""
-        for name in (BEST_MODEL, FINAL_MODEL):
+        for name in (BEST_MODEL, FINAL_MODEL, MAPPO_BEST, MAPPO_FINAL):
             if self.file(name).is_file():
                 return self.file(name)
         ckpts = self.checkpoints()
         if ckpts:
             return ckpts[-1]
-        raise UserError(f"{self.path}: the directory has no {BEST_MODEL}, {FINAL_MODEL} or "
+        raise UserError(f"{self.path}: the directory has no {BEST_MODEL}, {FINAL_MODEL}, "
+                        f"{MAPPO_BEST}, {MAPPO_FINAL} or "
                         "checkpoint")
 
     def scenario(self) -> Scenario:

@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import shlex
 import sys
+from pathlib import Path
 from typing import Any
 
 from acas_marl.errors import UserError
@@ -37,6 +38,7 @@ from acas_marl.evaluation.oracle import (
 from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
 from acas_marl.evaluation.workers import default_workers, run_parallel
+from acas_marl.policy_file import is_mappo_policy
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
 from acas_marl.sim.scenario import Scenario
@@ -110,6 +112,21 @@ def _check_memory(sc: Scenario, args: argparse.Namespace, runs: int) -> None:
         )
 
 
+def load_controller(path: Path, scenario: Any, trust: bool = False) -> Controller:
+    """A policy file as a batched controller: a MAPPO / IPPO file
+    (:func:`acas_marl.policy_file.is_mappo_policy`; needs the extra ``[torchrl]``) by
+    :func:`acas_marl.training.mappo_eval.load_mappo_controller`, an SB3 zip by
+    :func:`acas_marl.evaluation.load_policy`."""
+    if is_mappo_policy(path):
+        try:
+            from acas_marl.training.mappo_eval import load_mappo_controller
+        except ImportError as exc:
+            raise UserError(f"policy {str(path)!r} is a MAPPO policy file, which needs "
+                            f"acas_marl[torchrl] ({exc})") from None
+        return load_mappo_controller(path, scenario)
+    return load_policy(path, scenario, trust=trust)
+
+
 def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         return _run(args, stack)
@@ -156,7 +173,10 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         import torch
 
         torch.set_num_threads(1)
-        ctrl = load_policy(ppath, sc, trust=args.trust_policy)
+        if args.ray is not None and is_mappo_policy(ppath):
+            raise UserError("--ray: MAPPO / IPPO policies are evaluated in this process only "
+                            "(drop --ray)")
+        ctrl = load_controller(ppath, sc, trust=args.trust_policy)
         policy_name = "pretrained" if kind == "pretrained" else str(ppath)
         runs["policy"] = policy_controllers(sc, ctrl)
     runs["baseline"] = baseline_controllers(sc)

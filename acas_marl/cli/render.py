@@ -10,8 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from acas_marl.cli.evaluate import load_controller
 from acas_marl.errors import UserError
-from acas_marl.evaluation.controllers import load_policy
 from acas_marl.evaluation.engine import (
     baseline_controllers,
     policy_controllers,
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(1)
-        ctrls = policy_controllers(sc, load_policy(policy.path, sc, trust=args.trust_policy))
+        ctrls = policy_controllers(sc, load_controller(policy.path, sc, trust=args.trust_policy))
     frame_every = args.frame_every or max(1, round(0.05 / sc.dt))
     if applied is not None:
         print(f"policy settings applied to the scenario: {applied}", file=sys.stderr)

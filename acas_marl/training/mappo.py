@@ -49,10 +49,13 @@ from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from acas_marl.errors import UserError
+from acas_marl.policy_file import MAPPO_POLICY_FORMAT
 from acas_marl.torchrl import AcasTorchRLEnv
 
 #: The two algorithms: centralised or per-agent critic.
 ALGOS = ("mappo", "ippo")
+#: How GAE treats an agent that ran out of time (as SB3 training's ``timeout``).
+TIMEOUT_MODES = ("bootstrap", "terminal")
 G = "agents"  # the env's group
 
 
@@ -77,10 +80,16 @@ class MappoConfig:
     log_std_init: float = -1.0
     reward_scale: float = 0.01     # rewards times this in GAE and the critic (terminal +-1000)
     critic_share_params: bool = True
+    #: ``"terminal"``: an agent that runs out of time is not bootstrapped (the limit is part of
+    #: the task: the observation holds t / T); ``"bootstrap"``: from its final state's value.
+    timeout: str = "terminal"
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ValueError(f"algo: expected one of {ALGOS}, found {self.algo!r}")
+        if self.timeout not in TIMEOUT_MODES:
+            raise ValueError(f"timeout: expected one of {TIMEOUT_MODES}, found "
+                             f"{self.timeout!r}")
         for k in ("num_envs", "rollout_steps", "iterations", "epochs", "minibatches"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -175,12 +184,16 @@ def set_critic_mask(data: TensorDictBase) -> TensorDictBase:
     return data
 
 
-def advantages(loss: ClipPPOLoss, data: TensorDictBase,
-               reward_scale: float = 1.0) -> TensorDictBase:
+def advantages(loss: ClipPPOLoss, data: TensorDictBase, reward_scale: float = 1.0,
+               timeout: str = "bootstrap") -> TensorDictBase:
     """GAE advantages and value targets into ``data`` (batch (E, T); its rewards scaled by
     ``reward_scale`` in place), the advantage normalised over the real transitions only
-    (zero elsewhere)."""
+    (zero elsewhere). ``timeout="terminal"`` marks truncated agents terminated (in place), so
+    GAE does not bootstrap them."""
     set_critic_mask(data)
+    if timeout == "terminal":
+        key = ("next", G, "terminated")
+        data.set(key, data.get(key) | data.get(("next", G, "truncated")))
     if reward_scale != 1.0:
         key = ("next", G, "reward")
         data.set(key, data.get(key) * reward_scale)
@@ -258,14 +271,49 @@ class MappoTrainer:
         self.critic = build_critic(self.arch)
         self.loss = build_loss(self.actor, self.critic, cfg)
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=cfg.learning_rate)
+        self._ret = torch.zeros(cfg.num_envs, n)
+        self._gen = torch.Generator().manual_seed(seed)
+        #: Iterations already done (a resumed run starts after them).
+        self.start_iteration = 0
+        #: Set (e.g. by a signal handler) to stop after the current iteration.
+        self.stop_requested = False
+
+    def _collector(self, iterations: int) -> Any:
+        cfg = self.cfg
         extra = ({"auto_register_policy_transforms": False}  # the actor keeps no state
                  if "auto_register_policy_transforms" in inspect.signature(Collector).parameters
                  else {})
-        self.collector = Collector(
+        return Collector(
             self.env, self.actor, frames_per_batch=cfg.num_envs * cfg.rollout_steps,
-            total_frames=cfg.num_envs * cfg.rollout_steps * cfg.iterations, **extra)
-        self._ret = torch.zeros(cfg.num_envs, n)
-        self._gen = torch.Generator().manual_seed(seed)
+            total_frames=cfg.num_envs * cfg.rollout_steps * iterations, **extra)
+
+    def checkpoint(self) -> dict[str, Any]:
+        """What :meth:`restore` needs to continue training: networks, optimizer, the torch
+        and minibatch generators' states and the iteration count (tensors and plain values
+        only, so ``torch.load(weights_only=True)`` reads it back)."""
+        return {"format": CHECKPOINT_FORMAT, "arch": dict(self.arch),
+                "iteration": self.start_iteration,
+                "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+                "optim": self.optim.state_dict(), "torch_rng": torch.get_rng_state(),
+                "minibatch_rng": self._gen.get_state()}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`checkpoint`'s ``state`` (ValueError if it is not one of a
+        run with this architecture)."""
+        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"not a MAPPO checkpoint (format {CHECKPOINT_FORMAT!r})")
+        if state.get("arch") != self.arch:
+            raise ValueError(f"architecture {state.get('arch')} differs from the run's "
+                             f"{self.arch}")
+        it = state.get("iteration")
+        if isinstance(it, bool) or not isinstance(it, int) or it < 0:
+            raise ValueError(f"iteration: expected a non-negative integer, found {it!r}")
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.optim.load_state_dict(state["optim"])
+        torch.set_rng_state(state["torch_rng"])
+        self._gen.set_state(state["minibatch_rng"])
+        self.start_iteration = it
 
     def _episode_returns(self, data: TensorDictBase) -> torch.Tensor:
         """Returns of the agent episodes that ended in ``data`` (running sums carried over)."""
@@ -281,7 +329,7 @@ class MappoTrainer:
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """The PPO epochs on one batch ``data`` of shape (E, T)."""
         cfg = self.cfg
-        advantages(self.loss, data, cfg.reward_scale)
+        advantages(self.loss, data, cfg.reward_scale, cfg.timeout)
         flat = data.reshape(-1)
         size = flat.shape[0] // cfg.minibatches
         last: dict[str, torch.Tensor] = {}
@@ -298,14 +346,20 @@ class MappoTrainer:
 
     def train(self, callback: Callable[[IterationStats], None] | None = None
               ) -> list[IterationStats]:
-        """Run ``cfg.iterations`` iterations; ``callback`` sees each one's figures."""
-        stats = []
+        """Run the iterations from ``start_iteration`` to ``cfg.iterations`` (or until
+        ``stop_requested`` is set); ``callback`` sees each one's figures."""
+        stats: list[IterationStats] = []
+        left = self.cfg.iterations - self.start_iteration
+        if left <= 0:
+            return stats
+        collector = self._collector(left)
         t0 = time.perf_counter()
-        for i, data in enumerate(self.collector):
+        for i, data in enumerate(collector, start=self.start_iteration):
             rets = self._episode_returns(data)
             steps = int(real(data).sum())
             terms = self.update(data)
-            self.collector.update_policy_weights_()
+            collector.update_policy_weights_()
+            self.start_iteration = i + 1
             s = IterationStats(
                 iteration=i, agent_steps=steps, episodes=int(rets.numel()),
                 mean_return=float(rets.mean()) if rets.numel() else float("nan"),
@@ -314,7 +368,9 @@ class MappoTrainer:
             stats.append(s)
             if callback is not None:
                 callback(s)
-        self.collector.shutdown()
+            if self.stop_requested:
+                break
+        collector.shutdown()
         return stats
 
 
@@ -323,7 +379,9 @@ class MappoTrainer:
 #: ``torch.save`` state dicts, read back with ``torch.load(weights_only=True)`` (tensors and
 #: plain containers only: loading a file never runs its code).
 POLICY_MEMBERS = ("architecture.json", "actor.pt", "critic.pt")
-POLICY_FORMAT = "acas_marl.mappo/1"
+POLICY_FORMAT = MAPPO_POLICY_FORMAT
+#: A training checkpoint (:meth:`MappoTrainer.checkpoint`), also read with weights_only.
+CHECKPOINT_FORMAT = "acas_marl.mappo-checkpoint/1"
 
 
 def save_policy(path: str | Path, arch: dict[str, Any], actor: nn.Module,

@@ -146,7 +146,9 @@ def run(args: argparse.Namespace) -> int:
     if args.threads < 1:
         raise UserError(f"--threads must be a positive integer, got {args.threads}")
     torch.set_num_threads(args.threads)
-    if getattr(args, "algo", None) in ("mappo", "ippo"):  # the extra [torchrl]
+    resumes_mappo = (args.resume is not None and RunDirectory(args.resume).is_run
+                     and RunDirectory(args.resume).config().get("algo") in ("mappo", "ippo"))
+    if getattr(args, "algo", None) in ("mappo", "ippo") or resumes_mappo:  # extra [torchrl]
         from acas_marl.training.mappo_run import run_mappo
 
         return run_mappo(args)
