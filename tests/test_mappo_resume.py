@@ -49,8 +49,6 @@ def test_a_restored_trainer_updates_exactly_as_the_uninterrupted_one() -> None:
     assert ta == tb
     for pa, pb in zip(a.loss.parameters(), b.loss.parameters(), strict=True):
         assert torch.equal(pa, pb)
-    # the global torch generator (the actor's sampling) continues identically too
-    assert torch.equal(torch.rand(3), torch.rand(3)) is False  # sanity: it advances
     with pytest.raises(ValueError, match="architecture"):
         MappoTrainer("cooperative_pair", MappoConfig(num_envs=8, hidden=(8,)), dt=0.1).restore(
             _reloaded(a.checkpoint()))
@@ -145,3 +143,20 @@ def test_policy_files_are_found_and_checked(tmp_path: Path) -> None:
         load_mappo_controller(f, resolve_scenario("cooperative_pair"))  # paper encoding
     arch, _, _ = load_policy(f)
     assert load_mappo_controller(f).obs_dim == arch["obs_dim"] == 10
+
+
+def test_shipped_mappo_pair_brings_both_aircraft_home(capsys: pytest.CaptureFixture[str]) -> None:
+    """``acas-marl evaluate --policy mappo-pair`` on 200 encounters (the first 200 of the
+    2,000 of its record): every aircraft at its goal in at least 99 %, no NMAC; its record
+    lies beside it."""
+    from acas_marl import pretrained
+
+    assert "mappo-pair" in pretrained.available()
+    meta = pretrained.metadata("mappo-pair")
+    assert meta["algo"] == "mappo" and meta["hyperparams"]["critic_share_params"] is False
+    assert main(["evaluate", "--policy", "mappo-pair", "--episodes", "200", "--workers", "1",
+                 "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    line = next(s for s in out.splitlines() if "every aircraft at its goal" in s)
+    assert float(line.split()[5]) >= 99.0, line
+    assert "P(NMAC) per encounter        0.0 %" in out

@@ -1,11 +1,16 @@
 # MAPPO / IPPO (acas-marl train --algo mappo|ippo --hyperparams mappo): the keys are the fields
 # of acas_marl.training.mappo.MappoConfig, and scenario, eval_every (iterations),
-# eval_episodes, env_kwargs. A starting point, not tuned: no shipped policy was trained with it.
+# eval_episodes, env_kwargs. The configuration of the shipped policy mappo-pair; every change
+# from the first, failing start and its reason is in docs/cooperative.md (MAPPO section).
 scenario: cooperative_pair
-env_kwargs: {dt: 0.05}          # 200-step episodes
+env_kwargs:
+  # decide every 0.1 s (100-step episodes): gamma = 0.99 then spans the 10 s episode
+  dt: 0.1
+  # psi/360 jumps from 1 to 0 at East, where both aircraft fly
+  observation: {heading_encoding: sincos}
 num_envs: 256
 rollout_steps: 64
-iterations: 200
+iterations: 124               # 2,031,616 encounter steps (--steps overrides)
 epochs: 4
 minibatches: 4
 learning_rate: 3.0e-4
@@ -18,6 +23,10 @@ max_grad_norm: 0.5
 hidden: [64, 64]
 log_std_init: -1.0
 reward_scale: 0.01
-critic_share_params: true
-eval_every: 10
+# one value head per aircraft on the joint observation: after one aircraft reaches its goal
+# its return stops while the other's goes on, so a single team value fits neither
+critic_share_params: false
+# the 10 s limit is part of the task (the observation holds t / T): no bootstrap at a timeout
+timeout: terminal
+eval_every: 5
 eval_episodes: 256
