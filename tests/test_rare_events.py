@@ -13,7 +13,7 @@ from scipy import stats
 
 from acas_marl.cli import main
 from acas_marl.evaluation.engine import baseline_controllers, encounters, run_reference
-from acas_marl.evaluation.importance import stratified_estimate
+from acas_marl.evaluation.importance import replicated_estimate, stratified_estimate
 from acas_marl.evaluation.rare_events import (
     EncounterSpace,
     Estimate,
@@ -137,6 +137,23 @@ def test_stratified_estimate_covers_the_known_probability() -> None:
     assert run.runs[1].estimate.p == 0.0  # no failure in the South-East stratum
 
 
+def test_replicates_are_the_single_runs_and_their_t_interval() -> None:
+    sp = EncounterSpace(paper())
+    sim, p_true = _toy(sp)
+    rep = replicated_estimate(sp, sim, 19.2, 3 * 8000, 1, 3)
+    assert rep.seeds == [3, 4, 5]
+    single = [stratified_estimate(sp, sim, 19.2, 8000, np.random.default_rng(s)).estimate.p
+              for s in (3, 4, 5)]
+    assert [r.estimate.p for r in rep.runs] == single
+    e = rep.estimate
+    assert e.p == pytest.approx(np.mean(single))
+    half = stats.t.ppf(0.975, 2) * np.std(single, ddof=1) / math.sqrt(3)
+    assert e.ci95 == pytest.approx((e.p - half, e.p + half))
+    assert e.ci95[0] <= p_true <= e.ci95[1]
+    with pytest.raises(ValueError, match="replicates must be >= 2"):
+        replicated_estimate(sp, sim, 19.2, 8000, 0, 1)
+
+
 def test_estimate_of_the_straight_flight_baseline() -> None:
     """P(NMAC) of straight flight on paper: 0.2299 (10^6 brute force, docs/rare_events.md)."""
     sc = paper()
@@ -200,6 +217,20 @@ def test_estimate_cli_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
             final)
     assert p == pytest.approx(summary["estimate"]["p_nmac"], rel=1e-9)
     assert main(["estimate", "--policy", "baseline", "--budget", "50"]) == 2
+
+
+def test_estimate_cli_replicates(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "rep"
+    assert main(["estimate", "--policy", "baseline", "--budget", "800", "--replicates", "2",
+                 "--seed", "3", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["replicate_seeds"] == [6, 7] and len(s["replicate_estimates"]) == 2
+    ps = [r["p_nmac"] for r in s["replicate_estimates"]]
+    assert s["estimate"]["p_nmac"] == pytest.approx(sum(ps) / 2)
+    assert "t, 1 degrees of freedom" in capsys.readouterr().out
+    assert main(["estimate", "--policy", "baseline", "--replicates", "2", "--method",
+                 "subset"]) == 2
+    assert "--replicates 2 needs --method stratified" in capsys.readouterr().err
 
 
 def test_subset_simulation_on_the_known_probability() -> None:

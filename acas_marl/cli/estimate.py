@@ -28,7 +28,12 @@ from acas_marl.evaluation.engine import (
     scripted_controllers,
 )
 from acas_marl.evaluation.files import ResultDirectory, write_summary
-from acas_marl.evaluation.importance import StratifiedRun, stratified_estimate
+from acas_marl.evaluation.importance import (
+    ReplicatedRun,
+    StratifiedRun,
+    replicated_estimate,
+    stratified_estimate,
+)
 from acas_marl.evaluation.rare_events import (
     EncounterSpace,
     Estimate,
@@ -126,6 +131,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--defensive", type=float, default=0.1,
                         help="share of the nominal distribution in the proposal; bounds every "
                              "weight by 1 / share (default 0.1)")
+    parser.add_argument("--replicates", type=int, default=1,
+                        help="split the budget into this many independent stratified runs and "
+                             "give their mean with a t interval from their spread, which also "
+                             "sees a failure region one run's search missed (default 1: one "
+                             "run, normal interval; docs/rare_events.md#validation)")
     parser.add_argument("--out", default=None,
                         help="directory for summary.json and episodes.csv (default: print only)")
     parser.add_argument("--overwrite", action="store_true",
@@ -154,6 +164,10 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--batch must be >= 1, got {args.batch}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
+    if args.replicates < 1:
+        raise UserError(f"--replicates must be >= 1, got {args.replicates}")
+    if args.replicates > 1 and args.method != "stratified":
+        raise UserError(f"--replicates {args.replicates} needs --method stratified")
 
 
 def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
@@ -173,6 +187,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
           "defensive": args.defensive, "spread": args.spread}
     if args.method == "subset":
         return _subset(args, flown, space, sim, out, t0)
+    if args.replicates > 1:
+        return _replicated(args, flown, space, sim, out, t0, kw)
     result: ImportanceRun | StratifiedRun
     try:
         if args.method == "stratified":
@@ -198,6 +214,55 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
             raise UserError(f"--out {args.out}: cannot write the results ({exc})") from None
         out.commit()
         print(f"\nwrote {args.out}: episodes.csv, summary.json")
+    return 0
+
+
+def _replicated(args: argparse.Namespace, flown: Flown, space: EncounterSpace, sim: Any,
+                out: ResultDirectory | None, t0: float, kw: dict[str, Any]) -> int:
+    """``--replicates B``: B stratified runs, their mean and t interval; summary.json only."""
+    try:
+        rep: ReplicatedRun = replicated_estimate(space, sim, r_nmac(flown.scenario),
+                                                 args.budget, args.seed, args.replicates, **kw)
+    except ValueError as exc:
+        raise UserError(f"--budget {args.budget} --replicates {args.replicates}: {exc}") from None
+    wall = time.perf_counter() - t0
+    each = [summarize_run(r, flown, args, 0.0) for r in rep.runs]
+    e = rep.estimate
+    summary = {
+        "method": "cross-entropy importance sampling (stratified), replicated",
+        "scenario": flown.scenario.name, "scenario_arg": flown.scenario_arg,
+        "applied_settings": flown.applied, "policy_name": flown.policy_name,
+        "seed": args.seed, "budget": args.budget, "replicates": args.replicates,
+        "replicate_seeds": rep.seeds, "r_nmac": rep.threshold,
+        "estimate": e.to_dict() | {"interval": f"t, {args.replicates - 1} degrees of freedom"},
+        "p_nmac_ci95_normal_within": list(rep.normal_ci95),
+        "episodes_total": sum(x["episodes_total"] for x in each),
+        "episodes_flown": sum(x["episodes_flown"] for x in each),
+        "ce_reached_nmac": rep.reached,
+        "replicate_estimates": [{"seed": sd, **x["estimate"], "ce_reached_nmac":
+                                 x["ce_reached_nmac"], "warnings": x["warnings"]}
+                                for sd, x in zip(rep.seeds, each, strict=True)],
+        "wall_s": wall,
+    }
+    lo, hi = e.ci95
+    print(f"P(NMAC) of policy {flown.policy_name} on scenario {flown.scenario.name!r} "
+          f"(cross-entropy importance sampling, {args.replicates} replicates of "
+          f"{args.budget // args.replicates} episodes, seeds {rep.seeds[0]}-{rep.seeds[-1]})\n"
+          "  replicates: " + ", ".join(_num(r.estimate.p) for r in rep.runs)
+          + f"\n  P(NMAC) = {_num(e.p)}  (se {_num(e.se)} from the replicates' spread, cv "
+          f"{_num(e.cv)}, relative half-width "
+          f"{_num(None if e.p <= 0 else (hi - e.p) / e.p)})\n"
+          f"  95 % interval [{_num(lo)}, {_num(hi)}] (t, {args.replicates - 1} degrees of "
+          f"freedom; from the replicates' own se: [{_num(rep.normal_ci95[0])}, "
+          f"{_num(rep.normal_ci95[1])}])\n  wall {wall:.1f} s")
+    for sd, x in zip(rep.seeds, each, strict=True):
+        for w in x["warnings"]:
+            print(f"  warning (replicate seed {sd}): {w}")
+    if out is not None:
+        assert out.staging is not None
+        write_summary(out.staging / "summary.json", summary)
+        out.commit()
+        print(f"\nwrote {args.out}: summary.json")
     return 0
 
 

@@ -140,3 +140,57 @@ def stratified_estimate(space: EncounterSpace, sim: Simulator, threshold: float,
                          "strata; at least 100 each are needed")
     runs = [estimate(st.space, sim, threshold, share, rng, **kwargs) for st in sts]
     return StratifiedRun(sts, runs, combine(sts, runs), threshold)
+
+
+@dataclass
+class ReplicatedRun:
+    """What :func:`replicated_estimate` did: ``B`` independent stratified runs and their mean.
+
+    ``estimate.se`` is the sd of the replicates' estimates / sqrt(B) and ``estimate.ci95`` the
+    t interval with B - 1 degrees of freedom; ``normal_ci95`` is the normal interval of the
+    same mean from the replicates' own standard errors, for comparison."""
+
+    runs: list[StratifiedRun]
+    estimate: Estimate
+    normal_ci95: tuple[float, float]
+    threshold: float
+    seeds: list[int]
+
+    @property
+    def reached(self) -> bool:
+        return all(r.reached for r in self.runs)
+
+
+def replicated_estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: int,
+                        seed: int, replicates: int, alpha: float = 0.05,
+                        **kwargs: Any) -> ReplicatedRun:
+    """``replicates`` independent :func:`stratified_estimate` runs of ``budget // replicates``
+    episodes each, replicate j drawing from ``default_rng(seed * replicates + j)`` (so the
+    replicates of seed s are the single runs of seeds s B .. s B + B - 1).
+
+    One run's standard error comes from its final sample only: it cannot see the variance of
+    the proposal that its cross-entropy search chose, which is where a missed failure region
+    shows (docs/rare_events.md#validation). The spread of independent replicates includes it:
+    the estimate is their mean, its interval ``mean -+ t_{B-1} sd / sqrt(B)``."""
+    if replicates < 2:
+        raise ValueError(f"replicates must be >= 2, got {replicates}")
+    seeds = [seed * replicates + j for j in range(replicates)]
+    runs = [stratified_estimate(space, sim, threshold, budget // replicates,
+                                np.random.default_rng(s), **kwargs) for s in seeds]
+    ps = np.array([r.estimate.p for r in runs])
+    p = float(ps.mean())
+    se = float(ps.std(ddof=1) / math.sqrt(replicates))
+    t = float(stats.t.ppf(1 - alpha / 2, replicates - 1))
+    se_within = math.sqrt(sum(r.estimate.se ** 2 for r in runs)) / replicates
+    z = float(stats.norm.ppf(1 - alpha / 2))
+    ys = [r.estimate.max_weight_share * r.estimate.p for r in runs]
+    est = Estimate(
+        p=p, se=se, cv=se / p if p > 0 else None, ci95=(max(0.0, p - t * se), p + t * se),
+        n=sum(r.estimate.n for r in runs), failures=sum(r.estimate.failures for r in runs),
+        ess=sum(r.estimate.ess for r in runs),
+        ess_failures=sum(r.estimate.ess_failures for r in runs),
+        max_weight_share=max(ys) / (replicates * p) if p > 0 else 0.0,
+        mean_weight=float(np.mean([r.estimate.mean_weight for r in runs])),
+    )
+    return ReplicatedRun(runs, est, (max(0.0, p - z * se_within), p + z * se_within),
+                         threshold, seeds)

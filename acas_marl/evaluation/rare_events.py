@@ -239,9 +239,13 @@ def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: in
     the elite's moments describe too narrowly (a curved band)."""
     if budget < 100:
         raise ValueError(f"budget must be >= 100 episodes, got {budget}")
-    if n_stage is None:
-        n_stage = max(200, min(2000, int(stage_fraction * budget / 15)))
+    if n_stage is None:  # at most the CE share itself (a small budget: one stage of it)
+        n_stage = min(max(200, min(2000, int(stage_fraction * budget / 15))),
+                      max(10, int(stage_fraction * budget)))
     stages = max(1, min(max_stages, int(stage_fraction * budget) // n_stage))
+    if budget - n_stage < 1:
+        raise ValueError(f"budget {budget} leaves no final sample after a CE stage of "
+                         f"{n_stage} episodes")
     ce = cross_entropy(space, sim, threshold, rng, n_stage=n_stage, rho=rho,
                        max_stages=stages, defensive=defensive)
     n_final = budget - ce.samples.stage.shape[0]
