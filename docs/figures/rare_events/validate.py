@@ -162,7 +162,33 @@ def coverage(runs: list[dict], bf: dict[str, float]) -> dict[str, object]:  # ty
     for key, k in counts.items():
         out[key] = k
         out[f"{key}_ci95"] = list(clopper_pearson(k, R))
+    out["replicated_4"] = replicated(p, p_bf, se_bf, 4)
     return out
+
+
+def replicated(p: np.ndarray, p_bf: float, se_bf: float, B: int) -> dict[str, object]:
+    """``acas-marl estimate --replicates B --budget B N --seed g`` for g = 0, 1, ...: its
+    replicates are the single runs of seeds g B .. g B + B - 1 (exactly), so the groups of B
+    consecutive runs give its estimates and t intervals; their coverage as in
+    :func:`coverage`, the reference of ``pooled`` being the mean of the other groups' runs."""
+    from scipy import stats
+
+    G = len(p) // B
+    t = float(stats.t.ppf(0.975, B - 1))
+    m, half, cons, pooled = [], [], 0, 0
+    for g in range(G):
+        x = p[g * B : (g + 1) * B]
+        h = t * float(x.std(ddof=1)) / math.sqrt(B)
+        rest = np.delete(p, np.arange(g * B, (g + 1) * B))
+        se_rest = float(rest.std(ddof=1)) / math.sqrt(len(rest))
+        cons += abs(x.mean() - p_bf) <= math.hypot(h, 1.96 * se_bf)
+        pooled += abs(x.mean() - rest.mean()) <= math.hypot(h, 1.96 * se_rest)
+        m.append(float(x.mean()))
+        half.append(h)
+    return {"B": B, "groups": G, "estimates": m, "half_widths": half,
+            "median_relative_half_width": float(np.median(np.array(half) / np.array(m))),
+            "consistent": int(cons), "consistent_ci95": list(clopper_pearson(int(cons), G)),
+            "pooled": int(pooled), "pooled_ci95": list(clopper_pearson(int(pooled), G))}
 
 
 def main() -> None:
@@ -205,32 +231,46 @@ def main() -> None:
 
 
 def plot(report: dict) -> None:  # type: ignore[type-arg]
+    """Top: every single run's normal interval (red: not consistent with the brute force,
+    its own error included); bottom: the ``--replicates 4`` t intervals of the same runs."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(report), figsize=(4.2 * len(report), 3.6))
-    for ax, rep in zip(axes, report.values(), strict=True):
-        bf = rep["brute_force"]
+    n = len(report)
+    fig, axes = plt.subplots(2, n, figsize=(3.6 * n, 6.4), squeeze=False)
+    for j, rep in enumerate(report.values()):
+        bf, cov = rep["brute_force"], rep["coverage"]
         lo, hi = bf["ci95"]
-        ax.axhspan(lo, hi, color="0.85", label=f"brute force 10^{round(math.log10(bf['episodes']))}"
-                   f" ({bf['nmac']} NMAC), 95 %")
-        ax.axhline(bf["p_nmac"], color="0.4", lw=1)
+        se_bf = cov["se_brute_force"]
+        for ax in axes[:, j]:
+            ax.axhspan(lo, hi, color="0.85", label=f"brute force {bf['episodes']:,} "
+                       f"({bf['nmac']:,} NMAC), 95 %")
+            ax.axhline(bf["p_nmac"], color="0.4", lw=1)
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+            ax.set_ylabel("P(NMAC)")
+        ax = axes[0, j]
         for i, r in enumerate(rep["runs"]):
             a, b = r["p_nmac_ci95"]
-            ok = a <= bf["p_nmac"] <= b
+            ok = abs(r["p_nmac"] - bf["p_nmac"]) <= 1.96 * math.hypot(r["se"], se_bf)
             ax.errorbar(i, r["p_nmac"], yerr=[[r["p_nmac"] - a], [b - r["p_nmac"]]], fmt="o",
-                        ms=3, color="C0" if ok else "C3")
-        ax.set_title(f"{rep['policy']} on {Path(rep['scenario']).stem}\n"
-                     f"{rep['repeats']} IS runs of {rep['budget']} episodes: "
-                     f"{rep['covering_brute_force_point']} cover", fontsize=9)
+                        ms=2, lw=0.8, color="C0" if ok else "C3")
+        ax.set_title(f"{rep['policy']} on {Path(rep['scenario']).stem}, {rep['budget']:,} "
+                     f"episodes\n{cov['runs']} runs: {cov['consistent']} agree, "
+                     f"{cov['pooled']} with the others' mean", fontsize=8)
         ax.set_xlabel("IS run (seed)")
-        ax.set_ylabel("P(NMAC)")
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=6, loc="lower right")
+        rp, ax = cov["replicated_4"], axes[1, j]
+        for g, (m, h) in enumerate(zip(rp["estimates"], rp["half_widths"], strict=True)):
+            ok = abs(m - bf["p_nmac"]) <= math.hypot(h, 1.96 * se_bf)
+            ax.errorbar(g, m, yerr=h, fmt="s", ms=3, color="C2" if ok else "C3")
+        ax.set_title(f"--replicates 4 (t, 3 df), {4 * rep['budget']:,} episodes\n"
+                     f"{rp['groups']} runs: {rp['consistent']} agree, {rp['pooled']} with the "
+                     "others' mean", fontsize=8)
+        ax.set_xlabel("replicated run (seed)")
     fig.tight_layout()
-    fig.savefig(HERE / "validation.png", dpi=120)
+    fig.savefig(HERE / "validation.png", dpi=100)
 
 
 if __name__ == "__main__":
