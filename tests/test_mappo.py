@@ -209,3 +209,47 @@ def test_cli_train_mappo_writes_a_run_directory(tmp_path: Path) -> None:
     arch, _, _ = load_policy(out / "best_policy.mappo.zip")
     assert arch["algo"] == "ippo" and arch["n_agents"] == 2
     assert main(["train", "--algo", "ippo", "--steps", "2000", "--out", str(out)]) == 2
+
+
+def _two_agent_episode(late_reward: float) -> TensorDict:
+    """One encounter of T steps: agent 0 reaches its goal at step END, agent 1 flies on and
+    earns ``late_reward`` at step T - 2 and ends at T - 1 (all three done flags as the env
+    writes them, the root's done when both have finished)."""
+    gen = torch.Generator().manual_seed(7)
+    mask = torch.ones(1, T, N, dtype=torch.bool)
+    mask[0, END + 1:, 0] = False
+    done = torch.zeros(1, T, N, 1, dtype=torch.bool)
+    done[0, END:, 0] = True
+    done[0, T - 1, 1] = True
+    reward = torch.zeros(1, T, N, 1)
+    reward[0, END, 0] = 1.0
+    reward[0, T - 2, 1] = late_reward
+    root = torch.zeros(1, T, 1, dtype=torch.bool)
+    root[0, T - 1] = True
+    return TensorDict({
+        "agents": TensorDict({"observation": torch.randn(1, T, N, D, generator=gen),
+                              "mask": mask}, batch_size=(1, T, N)),
+        "next": TensorDict({
+            "agents": TensorDict({"observation": torch.randn(1, T, N, D, generator=gen),
+                                  "mask": mask.clone(), "reward": reward, "done": done,
+                                  "terminated": done.clone(),
+                                  "truncated": torch.zeros_like(done)}, batch_size=(1, T, N)),
+            "done": root, "terminated": root.clone(), "truncated": torch.zeros_like(root)},
+            batch_size=(1, T)),
+    }, batch_size=(1, T))
+
+
+@pytest.mark.parametrize("credit", ["agent", "team"])
+def test_team_credit_gives_a_finished_agent_its_partners_later_reward(credit: str) -> None:
+    """With ``credit="team"`` agent 0's value target at step 0 (before it finished) moves with
+    agent 1's reward after agent 0's end; with ``"agent"`` it does not."""
+    cfg = MappoConfig(credit=credit, critic_share_params=True)
+    arch = cfg.architecture(N, D)
+    torch.manual_seed(0)
+    loss = build_loss(build_actor(arch), build_critic(arch), cfg)
+    targets = []
+    for late in (0.0, 10.0):
+        td = advantages(loss, _two_agent_episode(late), timeout="terminal", credit=credit)
+        targets.append(td.get(("agents", "value_target"))[0, 0, 0, 0].item())
+    moved = abs(targets[1] - targets[0]) > 1e-3
+    assert moved == (credit == "team"), targets

@@ -56,6 +56,8 @@ from acas_marl.torchrl import AcasTorchRLEnv
 ALGOS = ("mappo", "ippo")
 #: How GAE treats an agent that ran out of time (as SB3 training's ``timeout``).
 TIMEOUT_MODES = ("bootstrap", "terminal")
+#: Whose rewards an agent's advantage holds (:func:`team_credit`).
+CREDIT_MODES = ("agent", "team")
 G = "agents"  # the env's group
 
 
@@ -83,10 +85,15 @@ class MappoConfig:
     #: ``"terminal"``: an agent that runs out of time is not bootstrapped (the limit is part of
     #: the task: the observation holds t / T); ``"bootstrap"``: from its final state's value.
     timeout: str = "terminal"
+    #: ``"agent"``: each agent's own rewards until its own end; ``"team"``: every agent is
+    #: credited with the team's rewards until the encounter ends (:func:`team_credit`).
+    credit: str = "agent"
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ValueError(f"algo: expected one of {ALGOS}, found {self.algo!r}")
+        if self.credit not in CREDIT_MODES:
+            raise ValueError(f"credit: expected one of {CREDIT_MODES}, found {self.credit!r}")
         if self.timeout not in TIMEOUT_MODES:
             raise ValueError(f"timeout: expected one of {TIMEOUT_MODES}, found "
                              f"{self.timeout!r}")
@@ -184,14 +191,37 @@ def set_critic_mask(data: TensorDictBase) -> TensorDictBase:
     return data
 
 
+def team_credit(data: TensorDictBase, timeout: str) -> TensorDictBase:
+    """Rewrite ``data`` (in place) so that GAE credits every agent with the team's return:
+    each agent's reward becomes the sum of the step's real rewards of all agents, and its
+    done and terminated flags the encounter's (every agent finished). An agent's rows after
+    its end stay masked out of the losses, but GAE runs through them, so the advantage of
+    an early action includes what the team earns after the agent finished (e.g. a partner's
+    later goal). The critic's next-state input hides an agent from the step after which it
+    no longer flies."""
+    r = data.get(("next", G, "reward"))
+    done = data.get(("next", G, "done"))
+    m = real(data)
+    data.set(("next", G, "critic_mask"), m & ~done[..., 0])
+    data.set(("next", G, "reward"), r.sum(-2, keepdim=True).expand_as(r).clone())
+    root_done = data.get(("next", "done")).unsqueeze(-2).expand_as(done)
+    root_term = (root_done if timeout == "terminal"
+                 else data.get(("next", "terminated")).unsqueeze(-2).expand_as(done))
+    data.set(("next", G, "done"), root_done.clone())
+    data.set(("next", G, "terminated"), root_term.clone())
+    return data
+
+
 def advantages(loss: ClipPPOLoss, data: TensorDictBase, reward_scale: float = 1.0,
-               timeout: str = "bootstrap") -> TensorDictBase:
+               timeout: str = "bootstrap", credit: str = "agent") -> TensorDictBase:
     """GAE advantages and value targets into ``data`` (batch (E, T); its rewards scaled by
     ``reward_scale`` in place), the advantage normalised over the real transitions only
     (zero elsewhere). ``timeout="terminal"`` marks truncated agents terminated (in place), so
-    GAE does not bootstrap them."""
+    GAE does not bootstrap them; ``credit="team"``: :func:`team_credit`."""
     set_critic_mask(data)
-    if timeout == "terminal":
+    if credit == "team":
+        team_credit(data, timeout)
+    elif timeout == "terminal":
         key = ("next", G, "terminated")
         data.set(key, data.get(key) | data.get(("next", G, "truncated")))
     if reward_scale != 1.0:
@@ -329,7 +359,7 @@ class MappoTrainer:
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """The PPO epochs on one batch ``data`` of shape (E, T)."""
         cfg = self.cfg
-        advantages(self.loss, data, cfg.reward_scale, cfg.timeout)
+        advantages(self.loss, data, cfg.reward_scale, cfg.timeout, cfg.credit)
         flat = data.reshape(-1)
         size = flat.shape[0] // cfg.minibatches
         last: dict[str, torch.Tensor] = {}
