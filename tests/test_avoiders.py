@@ -178,8 +178,7 @@ def test_vo_never_picks_a_blocked_heading_when_a_free_one_exists() -> None:
         vjx, vjy = vj * np.cos(h), vj * np.sin(h)
         rad = np.full(n, 38.4)
         psi, phi = rng.uniform(-0.3, 0.3), 0.0
-        cx, cy, cost = np.empty(6 * n + 2), np.empty(6 * n + 2), np.empty(6 * n + 2)
-        target, ok = vo_target(psi, phi, 40.0, rx, ry, vjx, vjy, rad, n, 3.0, cx, cy, cost)
+        target, ok = vo_target(psi, phi, 40.0, rx, ry, vjx, vjy, rad, n, 3.0)
         free = _free_on_grid(40.0, rx, ry, vjx, vjy, rad, 3.0)
         worst = min(miss(rx[k], ry[k], 40 * math.cos(target) - vjx[k],
                          40 * math.sin(target) - vjy[k], 3.0) - rad[k] for k in range(n))

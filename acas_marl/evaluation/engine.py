@@ -239,6 +239,7 @@ def run_batched(
     # one policy_input view dict per aircraft (views stay valid: the core updates in place)
     infos = [core.policy_input(i) for i in range(N)]
     uses_info = {i: bool(getattr(c, "uses_info", True)) for i, c in ctrl.items()}
+    whole = {i: bool(getattr(c, "whole_batch", False)) for i, c in ctrl.items()}
     actions = np.zeros((M, N))
     chunk = max(M, 1024)
     bank_start = 0
@@ -287,9 +288,10 @@ def run_batched(
         live = None if n_live == M else np.flatnonzero(slot_ep >= 0)
         for i, c in ctrl.items():
             # the whole batch (finished rows ignored in the tail) unless the controller reads
-            # its info: a network's float32 rows then always come from one matrix shape and so
-            # do not depend on how many encounters still fly
-            if live is None or not uses_info[i]:
+            # its info and has not said that it can take the whole batch: a network's float32
+            # rows then always come from one matrix shape and so do not depend on how many
+            # encounters still fly
+            if live is None or not uses_info[i] or whole[i]:
                 actions[:, i] = c.act(core.obs[:, i], infos[i])
             else:  # the tail, for a controller reading its info: only the encounters flying
                 sub = {k: v[live] for k, v in infos[i].items()}

@@ -56,6 +56,10 @@ class Policy:
     #: Whether :meth:`act` reads its ``info`` argument (False lets the batched engine skip
     #: building it for the last, partly finished batch).
     uses_info: bool = True
+    #: Whether :meth:`act` may be given the whole batch in the batched engine's last, partly
+    #: finished batch, finished rows included, although it reads its ``info`` (each row's
+    #: action depends on that row alone, finished rows are cheap): no subset then.
+    whole_batch: bool = False
 
     def bind(self, aircraft: AircraftSpec, scenario: Scenario) -> None:
         self.aircraft = aircraft
