@@ -3,6 +3,7 @@
     python benchmarks/bench_avoiders.py                       # paper, random_encounters; 5 repeats
     python benchmarks/bench_avoiders.py --scenarios head_on --episodes 10000 --repeats 3
     python benchmarks/bench_avoiders.py --quick               # tiny budgets: checks that it runs
+    python benchmarks/bench_avoiders.py --clock cpu           # this thread's CPU time, not wall
 
 Each repeat flies the same encounters (``eval_seeds(0, episodes)``, drawn once) with
 ``acas_marl.evaluation.run_batched`` (``--batch`` at once) for the baseline (every learning
@@ -11,7 +12,9 @@ compares runs made under the same load; the table gives the median encounters/s,
 ratio of the repeats and its spread. Compilation is done before the first repeat (numba's
 cache). Target (issue 12): every avoider at least 25 % of the baseline's encounters/s. An
 avoider's encounters last longer than the baseline's where the baseline collides (an NMAC ends
-an episode), so the ratio also counts that work.
+an episode), so the ratio also counts that work. ``--clock cpu`` times with
+``time.thread_time`` (the engine and its kernels run in this one thread): on a machine shared
+with other jobs it counts this run's own work, not the waits for a core.
 """
 
 from __future__ import annotations
@@ -51,9 +54,13 @@ class Row:
     steps: float  # mean steps per encounter
 
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+
+
 def measure(scenario: str, episodes: int, batch: int, repeats: int,
-            names: Sequence[str] = AVOIDERS) -> list[Row]:
+            names: Sequence[str] = AVOIDERS, clock: str = "wall") -> list[Row]:
     """Rows of the table for one scenario: baseline first, then each avoider."""
+    now = CLOCKS[clock]
     sc = resolve_scenario(scenario)
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
@@ -65,9 +72,9 @@ def measure(scenario: str, episodes: int, batch: int, repeats: int,
     steps: dict[str, float] = {}
     for _ in range(repeats):
         for k, c in ctrls.items():
-            t0 = time.perf_counter()
+            t0 = now()
             r = run_batched(sc, seeds, c, batch=batch, initial_states=init)
-            rates[k].append(episodes / (time.perf_counter() - t0))
+            rates[k].append(episodes / (now() - t0))
             steps[k] = float(r.steps.mean())
     base = rates["straight"]
     rows = []
@@ -96,15 +103,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--batch", type=int, default=4096)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="64 episodes, 1 repeat")
+    ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                    help="wall time, or this thread's CPU time (a shared machine)")
     args = ap.parse_args(argv)
     if args.quick:
         args.episodes, args.repeats = 64, 1
     load0 = os.getloadavg()[0]
     rows: list[Row] = []
     for s in args.scenarios:
-        rows += measure(s, args.episodes, args.batch, args.repeats)
+        rows += measure(s, args.episodes, args.batch, args.repeats, clock=args.clock)
     print(f"bench_avoiders: {args.episodes} encounters x {args.repeats} repeats, batch "
-          f"{args.batch}; {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+          f"{args.batch}, {args.clock} clock; {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} cores; "
           f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}; numpy {np.__version__}\n")
     print(table(rows))
     bad = [r for r in rows if r.policy != "straight" and r.ratio < TARGET]

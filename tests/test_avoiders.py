@@ -342,3 +342,5 @@ def test_benchmark_runs(capsys: pytest.CaptureFixture[str],
     assert module.main(["--quick", "--scenarios", "head_on"]) == 0
     out = capsys.readouterr().out
     assert "| head_on | mdp |" in out
+    assert module.main(["--quick", "--scenarios", "head_on", "--clock", "cpu"]) == 0
+    assert "cpu clock" in capsys.readouterr().out
