@@ -12,7 +12,9 @@
 # the goal: docs/generalisation.md, "What was tried"). The observation is fixed for every
 # scenario the policy flies: sin/cos headings, K = 3 intruders (padded when fewer fly), and
 # normalisers fixed to V_max = 60 m/s and D = 377.36 m (the paper airspace's diagonal), so the
-# features mean the same in the shipped scenarios, whose fastest aircraft flies 40 m/s.
+# features mean the same in the shipped scenarios, whose fastest aircraft flies 40 m/s; each
+# intruder is seen with its bearing, relative heading and speed besides the paper's d_sep, d_cpa
+# and v_closing (intruder_features: relative): the triple does not say where an intruder is.
 # Format: docs/scenarios.md.
 version: 1
 name: general_train
@@ -70,3 +72,4 @@ observation:
   n_intruders: 3
   speed_scale: 60.0
   length_scale: 377.36
+  intruder_features: relative

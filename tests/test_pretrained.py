@@ -47,7 +47,7 @@ def test_general_is_shipped_and_flies_any_scenario() -> None:
     assert "general" in pretrained.available()
     meta = pretrained.metadata("general")
     assert meta["command"].startswith("acas-marl train --hyperparams general")
-    assert meta["seed"] == 1 and meta["wall_time_s"] > 0
+    assert meta["seed"] == 0 and meta["wall_time_s"] > 0
     rec = resolve_policy("general")
     assert rec.scenario is not None and rec.scenario.observation.n_intruders == 3
     sc, applied = apply_policy_settings(load_scenario("crossing"), rec)

@@ -102,6 +102,7 @@ observation:
   n_intruders: 3
   speed_scale: 60.0
   length_scale: 377.36
+  intruder_features: relative
 reward_mode: independent
 traffic_count:
   counts:

@@ -31,9 +31,9 @@ SHIPPED = ("paper", "paper_authors_code", "head_on", "crossing", "overtaking",
            "random_encounters", "two_intruders")
 HELDOUT = tuple(f"docs/generalisation/heldout_{n}.yaml" for n in ("fast", "wide", "three"))
 #: The three training seeds' policies (run directories of ``acas-marl train --hyperparams
-#: general --seed S --out runs/general-sS``); seed 1 is the shipped ``general``.
+#: general --seed S --out runs/general-sS``); seed 0 is the shipped ``general``.
 SEEDS = (0, 1, 2)
-SHIPPED_SEED = 1
+SHIPPED_SEED = 0
 AVOIDERS = ("fly_to_goal", "mvp", "vo", "mdp")
 
 
