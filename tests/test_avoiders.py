@@ -106,11 +106,13 @@ def test_a_cooperative_pair_both_avoiding(name: str, geometry: str) -> None:
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "mdp" else n
                                   for n in AVOIDERS])  # mdp: ~20 s on a clean clone (its table)
 def test_batched_equals_one_encounter_at_a_time(name: str) -> None:
-    """50 random encounters: the engine (batches of 16, slots reused, the tail sliced) and the
-    env with ScriptedAgents give the same episodes bit for bit."""
+    """50 random encounters: the engine (batches of 16, slots reused, the tail passed whole:
+    ``whole_batch``) and the env with ScriptedAgents give the same episodes bit for bit."""
     sc = resolve_scenario("random_encounters")
     seeds = eval_seeds(3, 50)
-    batched = run_batched(sc, seeds, scripted_controllers(sc, name), batch=16)
+    ctrls = scripted_controllers(sc, name)
+    assert all(getattr(c, "whole_batch", False) for c in ctrls.values())
+    batched = run_batched(sc, seeds, ctrls, batch=16)
     reference = run_reference(sc, seeds, scripted_controllers(sc, name))
     np.testing.assert_array_equal(batched.outcome, reference.outcome)
     np.testing.assert_array_equal(batched.steps, reference.steps)

@@ -137,6 +137,11 @@ class MDP(Avoider):
     After :meth:`bind`, ``tables`` holds the :class:`MDPTable` of each kind of intruder.
     """
 
+    #: Each row's advisory depends on that row and its slot's previous advisory alone, and a
+    #: finished row (no aircraft flying) costs the kernel almost nothing: the engine's last
+    #: batch is passed whole, not copied (no slot is reused in it).
+    whole_batch = True
+
     def __init__(
         self,
         params: Mapping[str, Any] | None = None,

@@ -155,6 +155,10 @@ class MVP(Avoider):
         tau: time constant of the heading loop (s).
     """
 
+    #: Each row's action depends on that row alone (no memory): the engine's last batch is
+    #: passed whole, not copied (a finished row costs the kernel two sines and cosines).
+    whole_batch = True
+
     def __init__(
         self,
         r_pz: float | None = None,
