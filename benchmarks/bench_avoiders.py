@@ -25,8 +25,9 @@ import platform
 import statistics
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -37,6 +38,7 @@ from acas_marl.evaluation.engine import (
     scripted_controllers,
 )
 from acas_marl.seeding import eval_seeds
+from acas_marl.sim.core import Core
 from acas_marl.sim.scenario_io import resolve_scenario
 
 AVOIDERS = ("mvp", "vo", "mdp")
@@ -85,6 +87,50 @@ def measure(scenario: str, episodes: int, batch: int, repeats: int,
     return rows
 
 
+def breakdown(scenario: str, episodes: int, batch: int,
+              names: Sequence[str] = AVOIDERS) -> str:
+    """Where one run's CPU time goes (``time.thread_time``), per policy: the controllers'
+    ``act`` (the avoider's kernel and its Python around it), ``Core.step``, and the rest (the
+    engine's loop), in s and in ns per encounter-step."""
+    sc = resolve_scenario(scenario)
+    seeds = eval_seeds(0, episodes)
+    init = encounters(sc, seeds)
+    ctrls = {"straight": baseline_controllers(sc)}
+    ctrls.update({n: scripted_controllers(sc, n) for n in names})
+    spent = {"act": 0.0, "step": 0.0}
+
+    def timed(f: Callable[..., Any], key: str) -> Callable[..., Any]:
+        def g(*a: Any, **kw: Any) -> Any:
+            t0 = time.thread_time()
+            out = f(*a, **kw)
+            spent[key] += time.thread_time() - t0
+            return out
+        return g
+
+    lines = [f"| {scenario} | policy | total (s) | act (s) | Core.step (s) | rest (s) | "
+             "act, step per encounter-step (ns) |", "|---|---|---:|---:|---:|---:|---:|"]
+    step = Core.step
+    Core.step = timed(step, "step")  # type: ignore[method-assign]
+    try:
+        for k, c in ctrls.items():
+            run_batched(sc, seeds[:64], c, batch=batch, initial_states=init[:64])
+            for ctl in c.values():
+                ctl.act = timed(ctl.act, "act")  # type: ignore[method-assign]
+            spent.update(act=0.0, step=0.0)
+            t0 = time.thread_time()
+            r = run_batched(sc, seeds, c, batch=batch, initial_states=init)
+            total = time.thread_time() - t0
+            for ctl in c.values():
+                del ctl.act
+            n = float(r.steps.sum())
+            lines.append(f"| | {k} | {total:.2f} | {spent['act']:.2f} | {spent['step']:.2f} | "
+                         f"{total - spent['act'] - spent['step']:.2f} | "
+                         f"{1e9 * spent['act'] / n:.0f}, {1e9 * spent['step'] / n:.0f} |")
+    finally:
+        Core.step = step  # type: ignore[method-assign]
+    return "\n".join(lines)
+
+
 def table(rows: Sequence[Row]) -> str:
     out = ["| scenario | policy | encounters/s (median) | mean steps per encounter | "
            "ratio to straight flight (median, spread) | >= 25 % |",
@@ -105,6 +151,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="64 episodes, 1 repeat")
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
                     help="wall time, or this thread's CPU time (a shared machine)")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="one more run per policy: CPU time in act, Core.step and the rest")
     args = ap.parse_args(argv)
     if args.quick:
         args.episodes, args.repeats = 64, 1
@@ -117,6 +165,9 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{os.cpu_count()} cores; "
           f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}; numpy {np.__version__}\n")
     print(table(rows))
+    if args.breakdown:
+        for s in args.scenarios:
+            print("\n" + breakdown(s, args.episodes, args.batch))
     bad = [r for r in rows if r.policy != "straight" and r.ratio < TARGET]
     return 1 if bad and not args.quick else 0
 

@@ -344,5 +344,7 @@ def test_benchmark_runs(capsys: pytest.CaptureFixture[str],
     assert module.main(["--quick", "--scenarios", "head_on"]) == 0
     out = capsys.readouterr().out
     assert "| head_on | mdp |" in out
-    assert module.main(["--quick", "--scenarios", "head_on", "--clock", "cpu"]) == 0
-    assert "cpu clock" in capsys.readouterr().out
+    assert module.main(["--quick", "--scenarios", "head_on", "--clock", "cpu",
+                        "--breakdown"]) == 0
+    out = capsys.readouterr().out
+    assert "cpu clock" in out and "| | vo |" in out and "Core.step" in out
