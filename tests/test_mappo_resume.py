@@ -160,3 +160,27 @@ def test_shipped_mappo_pair_brings_both_aircraft_home(capsys: pytest.CaptureFixt
     line = next(s for s in out.splitlines() if "every aircraft at its goal" in s)
     assert float(line.split()[5]) >= 99.0, line
     assert "P(NMAC) per encounter        0.0 %" in out
+
+
+def test_init_policy_starts_the_run_from_a_policy_file(tmp_path: Path) -> None:
+    from acas_marl.training.mappo import save_policy
+
+    donor = MappoTrainer("cooperative_pair", SMALL, seed=11, dt=0.1,
+                         observation={"heading_encoding": "sincos"})
+    save_policy(tmp_path / "init-s5.mappo.zip", donor.arch, donor.actor, donor.critic)
+    fresh = MappoTrainer("cooperative_pair", SMALL, seed=12, dt=0.1,
+                         observation={"heading_encoding": "sincos"})
+    mappo_run.warm_start(fresh, tmp_path / "init-s5.mappo.zip")
+    for a, b in zip(donor.actor.parameters(), fresh.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(donor.critic.parameters(), fresh.critic.parameters(), strict=True):
+        assert torch.equal(a, b)
+    hp = _hyperparams(tmp_path)
+    hp.write_text(hp.read_text() + f"init_policy: {tmp_path}/init-s{{seed}}.mappo.zip\n")
+    out = tmp_path / "run"
+    assert main(["train", "--algo", "mappo", "--hyperparams", str(hp), "--steps", "128",
+                 "--seed", "5", "--out", str(out)]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["init_policy"] == f"{tmp_path}/init-s5.mappo.zip"
+    assert main(["train", "--algo", "mappo", "--hyperparams", str(hp), "--steps", "128",
+                 "--seed", "6", "--out", str(tmp_path / "run6")]) == 2  # no init-s6 file

@@ -67,7 +67,7 @@ FINAL = MAPPO_FINAL
 CHECKPOINT = "checkpoint.mappo.pt"
 EVAL_SEED = 10**9  # evaluation encounters' seeds: EVAL_SEED + k, apart from training's
 #: Keys of a MAPPO hyperparameter file besides :class:`MappoConfig`'s fields.
-RUN_KEYS = ("scenario", "eval_every", "eval_episodes", "env_kwargs")
+RUN_KEYS = ("scenario", "eval_every", "eval_episodes", "env_kwargs", "init_policy")
 
 
 def load_mappo_hyperparams(path: Path | None) -> dict[str, Any]:
@@ -146,6 +146,25 @@ def _iterations(hp: dict[str, Any], steps: int | None) -> MappoConfig:
     return cfg
 
 
+def warm_start(trainer: MappoTrainer, path: Path) -> None:
+    """Start ``trainer``'s actor (and its critic, where the shapes agree) from the MAPPO
+    policy file ``path`` (``init_policy:`` in the hyperparameter file): e.g. a policy trained
+    first on an easier version of the scenario. UserError when the actors do not fit."""
+    from acas_marl.training.mappo import load_policy
+
+    arch, actor, critic = load_policy(path)
+    if int(arch["obs_dim"]) != int(trainer.arch["obs_dim"]):
+        raise UserError(f"init_policy {path}: observations of size {arch['obs_dim']}, the run's "
+                        f"are {trainer.arch['obs_dim']}")
+    try:
+        trainer.actor.load_state_dict(actor.state_dict())
+    except RuntimeError as e:
+        raise UserError(f"init_policy {path}: its actor does not fit the run's: "
+                        f"{str(e).splitlines()[0]}") from None
+    if arch == trainer.arch:
+        trainer.critic.load_state_dict(critic.state_dict())
+
+
 def is_mappo_run(run_dir: Path) -> bool:
     """Whether ``run_dir`` holds a MAPPO / IPPO run (its config.json names the algorithm)."""
     record = RunDirectory(run_dir)
@@ -167,6 +186,10 @@ def run_mappo(args: argparse.Namespace) -> int:
     env_kwargs = dict(run.get("env_kwargs") or {})
     sc = resolve_scenario(scenario_arg, env_kwargs)
     seed = 0 if args.seed is None else int(args.seed)
+    # "{seed}" in init_policy's path stands for the run's seed
+    init = str(run["init_policy"]).format(seed=seed) if run.get("init_policy") else None
+    if init is not None and not Path(init).is_file():
+        raise UserError(f"init_policy {init}: no such policy file")
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or f"runs/{sc.name}-{args.algo}-{stamp}-s{seed}")
     record = RunDirectory(run_dir)
@@ -178,6 +201,7 @@ def run_mappo(args: argparse.Namespace) -> int:
     eval_every = int(run.get("eval_every", 10))
     eval_episodes = int(args.eval_episodes or run.get("eval_episodes", 256))
     record.write_config({
+        "init_policy": init,
         "command": " ".join(sys.argv), "argv": sys.argv, "cwd": os.getcwd(),
         "algo": args.algo, "scenario": scenario_arg, "scenario_name": sc.name,
         "scenario_file": "scenario.yaml", "seed": seed, "hyperparams": dict(
@@ -186,6 +210,8 @@ def run_mappo(args: argparse.Namespace) -> int:
         "threads": 1, "versions": package_versions(),
         "started": _dt.datetime.now().isoformat(timespec="seconds")})
     trainer = MappoTrainer(sc, cfg, seed=seed)
+    if init is not None:
+        warm_start(trainer, Path(init))
     state: dict[str, Any] = {"iterations": 0, "agent_steps": 0, "best": None,
                              "best_score": None, "segments": []}
     return _train(trainer, record, state, eval_every, eval_episodes)
