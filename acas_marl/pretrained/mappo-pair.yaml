@@ -53,5 +53,6 @@ observation:
   n_intruders: 1
   speed_scale: null
   length_scale: null
+  intruder_features: paper
 reward_mode: shared
 traffic_count: null
