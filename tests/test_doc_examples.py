@@ -256,9 +256,11 @@ def _prepare(workdir: Path) -> None:
             dst = workdir / src.relative_to(ROOT)
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src, dst)
+    # my.yaml is the format's annotated example, the first complete scenario of scenarios.md
+    # (later ones, e.g. the manoeuvres' example, are loaded by the yaml blocks' own check)
     annotated = [b for b in blocks(ROOT / "docs/scenarios.md")
-                 if b.lang == "yaml" and "version:" in b.text]
-    assert len(annotated) == 1
+                 if b.lang == "yaml" and re.search(r"^version:", b.text, re.M)]
+    assert annotated, "docs/scenarios.md has no complete scenario example for my.yaml"
     (workdir / "my.yaml").write_text(annotated[0].text, encoding="utf-8")
 
 
