@@ -31,7 +31,6 @@ import csv
 import datetime as _dt
 import math
 import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -61,6 +60,7 @@ from acas_marl.training.mappo import (
     config_from_mapping,
     save_policy,
 )
+from acas_marl.training.signals import stop_on_signals
 
 BEST = MAPPO_BEST
 FINAL = MAPPO_FINAL
@@ -302,22 +302,10 @@ def _train(trainer: MappoTrainer, record: RunDirectory, state: dict[str, Any],
         save_checkpoint(trainer, record.file(CHECKPOINT))
         record.write_state(state)  # after the checkpoint: state.json never runs ahead of it
 
-    signals = {"n": 0}
-
-    def handler(signum: int, frame: Any) -> None:
-        signals["n"] += 1
-        trainer.stop_requested = True
-        if signals["n"] > 1:
-            raise KeyboardInterrupt
-        print(f"\nacas-marl train: {signal.Signals(signum).name}: stopping after this "
-              "iteration (again to abort)", file=sys.stderr)
-
-    previous = {sg: signal.signal(sg, handler) for sg in (signal.SIGINT, signal.SIGTERM)}
     try:
-        trainer.train(on_iteration)
+        with stop_on_signals(trainer, "iteration"):
+            trainer.train(on_iteration)
     finally:
-        for sg, h in previous.items():
-            signal.signal(sg, h)
         writer.close()
     wall = time.perf_counter() - t0
     interrupted = trainer.stop_requested and state["iterations"] < cfg.iterations

@@ -19,12 +19,10 @@ import os
 import platform
 import re
 import shlex
-import signal
 import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -58,6 +56,7 @@ from acas_marl.training.hyperparams import (
 )
 from acas_marl.training.lagrangian import build_model, resolve_algo
 from acas_marl.training.monitor import make_monitor
+from acas_marl.training.signals import stop_on_signals
 
 
 # -- the command ------------------------------------------------------------------------------
@@ -375,26 +374,12 @@ def _train(
         run_dir, sc, seed, settings["eval_freq"], settings["eval_episodes"],
         settings["checkpoint_freq"], steps, state, progress,
     )
-    signals = {"n": 0}
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        signals["n"] += 1
-        monitor.stop_requested = True
-        if signals["n"] > 1:
-            raise KeyboardInterrupt
-        print(f"\nacas-marl train: {signal.Signals(signum).name}: stopping after this step "
-              "(again to abort)", file=sys.stderr)
-
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     start_steps = int(model.num_timesteps)
     t0 = time.perf_counter()
-    try:
+    with stop_on_signals(monitor, "step"):
         # with reset_num_timesteps=False SB3 adds the steps already done
         model.learn(total_timesteps=steps - start_steps,
                     callback=monitor, tb_log_name="ppo", reset_num_timesteps=reset_num_timesteps)
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
     wall = time.perf_counter() - t0
     interrupted = monitor.stop_requested
     ckpt = monitor.checkpoint()
