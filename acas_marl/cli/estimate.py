@@ -258,12 +258,23 @@ def _replicated(args: argparse.Namespace, flown: Flown, space: EncounterSpace, s
     for sd, x in zip(rep.seeds, each, strict=True):
         for w in x["warnings"]:
             print(f"  warning (replicate seed {sd}): {w}")
-    if out is not None:
-        assert out.staging is not None
-        write_summary(out.staging / "summary.json", summary)
-        out.commit()
-        print(f"\nwrote {args.out}: summary.json")
+    _write_summary_only(out, summary, args.out)
     return 0
+
+
+def _write_summary_only(out: ResultDirectory | None, summary: dict[str, Any], where: str
+                        ) -> None:
+    """The runs that write summary.json alone (--replicates, --method subset): written and
+    committed, or one line naming the directory that could not be written."""
+    if out is None:
+        return
+    assert out.staging is not None
+    try:
+        write_summary(out.staging / "summary.json", summary)
+    except OSError as exc:
+        raise UserError(f"--out {where}: cannot write the results ({exc})") from None
+    out.commit()
+    print(f"\nwrote {where}: summary.json")
 
 
 def _subset(args: argparse.Namespace, flown: Flown, space: EncounterSpace, sim: Any,
@@ -294,11 +305,7 @@ def _subset(args: argparse.Namespace, flown: Flown, space: EncounterSpace, sim: 
           + f"\n  P(NMAC) = {_num(p)}  (approximate cv {_num(cv)}: chain correlation "
           "ignored, so the error is understated)"
           + ("" if ci is None else f"\n  approximate 95 % interval [{_num(ci[0])}, {_num(ci[1])}]"))
-    if out is not None:
-        assert out.staging is not None
-        write_summary(out.staging / "summary.json", summary)
-        out.commit()
-        print(f"\nwrote {args.out}: summary.json")
+    _write_summary_only(out, summary, args.out)
     return 0
 
 
