@@ -10,6 +10,7 @@ aircraft's nose, counter-clockwise), ``sin_rel_heading, cos_rel_heading`` (its h
 the aircraft's) and ``speed`` (divided by V_max when normalised). The paper's triple says how
 close an intruder will pass and on which side, not from where it comes, which is enough for the
 paper's one encounter family and not for an intruder from any direction.
+
 With ``heading_encoding: sincos`` each angle is written as its sine and cosine instead of
 ``angle / 360``, which jumps from 1 to 0 at East, where the paper's ownship flies. Intruders are
 ordered by threat (closing ones first, each group nearest first); missing intruders are padded
