@@ -4,8 +4,8 @@
 # collision's weight instead of 50 %) and initial action noise std 0.37 (log_std_init -1: with
 # std 1 the ownship's random turns almost never reached the goal and PPO learned to flee),
 # an entropy bonus (ent_coef 0.005: without it the action noise collapsed to std 0.04-0.11 and
-# the policy stopped exploring the hard turns random geometries need), 2^24 steps (~17 min
-# here). The changes and the runs that led to them: docs/generalisation.md.
+# the policy stopped exploring the hard turns random geometries need), 2^24 steps (990 s on
+# the shared 2-core machine, 580 s on a quiet one). The changes and the runs that led to them: docs/generalisation.md.
 #   acas-marl train --hyperparams general --seed 0
 acas_marl/Acas2D-v0:
   scenario: general_train
