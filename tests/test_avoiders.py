@@ -112,7 +112,7 @@ def test_batched_equals_one_encounter_at_a_time(name: str) -> None:
     seeds = eval_seeds(3, 50)
     ctrls = scripted_controllers(sc, name)
     assert all(getattr(c, "whole_batch", False) for c in ctrls.values())
-    batched = run_batched(sc, seeds, ctrls, batch=16)
+    batched = run_batched(sc, seeds, ctrls, batch=16, rewards=True)
     reference = run_reference(sc, seeds, scripted_controllers(sc, name))
     np.testing.assert_array_equal(batched.outcome, reference.outcome)
     np.testing.assert_array_equal(batched.steps, reference.steps)

@@ -300,3 +300,59 @@ def test_relative_intruder_features_on_a_hand_built_geometry():
         obs, *_ = env.step({a: np.array([0.7]) for a in env.agents})
     # the paper's layout is unchanged by the option's existence
     assert ObservationLayout.of(acas_marl.paper()).size == 5 + 3
+
+
+@pytest.mark.parametrize("name", ["paper", "two_intruders", "cooperative_four", "authors_env"])
+def test_skipping_rewards_and_observations_changes_nothing_else(name: str) -> None:
+    """``Core(rewards=False, observe=...)``: every state, accumulator and raw output is the
+    full core's to the bit, except the reward fields (NaN) and the observations of aircraft
+    not observed (zeros); the observed aircraft's observations are the full core's."""
+    from acas_marl.sim.core import (
+        A_RETURN,
+        O_R_CPA,
+        O_R_DEV,
+        O_R_DGOAL,
+        O_R_PHI,
+        O_R_STEP,
+        O_R_TERM,
+    )
+    from acas_marl.sim.sampling import sample_encounters
+    from acas_marl.sim.scenario_io import load_scenario
+
+    sc = load_scenario(name)
+    n, N = 48, len(sc.aircraft)
+    init = sample_encounters(sc, np.arange(n) + 11)
+    full = Core(sc, n)
+    lean = Core(sc, n, rewards=False, observe=[0])
+    bare = Core(sc, n, rewards=False, observe=())
+    assert (full.observed, lean.observed, bare.observed) == (tuple(range(N)), (0,), ())
+    rng = np.random.default_rng(5)
+    for c in (full, lean, bare):
+        c.reset(init)
+    for k in range(300):
+        a = rng.uniform(-1.1, 1.1, (n, N))
+        for c in (full, lean, bare):
+            c.step(a)
+        if k % 9 == 0 and full.done.any():
+            idx = np.flatnonzero(full.done)
+            for c in (full, lean, bare):
+                c.reset(init[idx], idx)
+        if k in (0, 77, 299):
+            for c in (lean, bare):
+                keep = [f for f in range(full.S.shape[2]) if f != A_RETURN]
+                assert np.array_equal(c.S[:, :, keep], full.S[:, :, keep])
+                assert np.array_equal(c.status, full.status)
+                assert np.array_equal(c.steps, full.steps)
+                rew = [O_R_PHI, O_R_CPA, O_R_DEV, O_R_DGOAL, O_R_STEP, O_R_TERM, O_REWARD]
+                same = [f for f in range(full.O.shape[2]) if f not in rew]
+                assert np.array_equal(c.O[:, :, same], full.O[:, :, same])
+                assert np.isnan(c.O[:, :, O_REWARD][c.status == ACTIVE]).all()
+            assert np.array_equal(lean.obs[:, 0], full.obs[:, 0])
+            assert not lean.obs[:, 1:].any() and not bare.obs.any()
+    assert np.isfinite(full.S[:, :, A_RETURN]).all()
+    assert np.isnan(lean.S[:, 0, A_RETURN]).all()
+
+
+def test_observe_names_aircraft_that_exist() -> None:
+    with pytest.raises(ValueError, match=r"observe: aircraft \[2\] not in 0..1"):
+        Core(acas_marl.paper(), 4, observe=[0, 2])

@@ -82,7 +82,7 @@ def test_batched_equals_one_encounter_baseline_200_seeds() -> None:
     sc = paper()
     seeds = eval_seeds(0, 200)
     ctrl = baseline_controllers(sc)
-    batched = run_batched(sc, seeds, ctrl, batch=4096)
+    batched = run_batched(sc, seeds, ctrl, batch=4096, rewards=True)
     reference = run_reference(sc, seeds, ctrl)
     _assert_identical(batched, reference, exact=True)
     # both outcomes occur, so the comparison covers goal and collision episodes
@@ -94,7 +94,7 @@ def _assert_batched_equals_one_encounter_ppo(ppo_path: Path, n: int) -> None:
     seeds = eval_seeds(1, n)
     ctrl = policy_controllers(sc, load_policy(ppo_path, sc))
     # a batch smaller than the run exercises the replacement of finished encounters
-    batched = run_batched(sc, seeds, ctrl, batch=min(64, n // 3))
+    batched = run_batched(sc, seeds, ctrl, batch=min(64, n // 3), rewards=True)
     reference = run_reference(sc, seeds, ctrl)
     _assert_identical(batched, reference, exact=False)
     assert {GOAL, COLLISION, TIMEOUT} <= set(batched.outcome[:, 0].tolist())
@@ -121,7 +121,8 @@ def test_batched_equals_model_predict_path(ppo_path: Path) -> None:
     seeds = eval_seeds(1, 30)
     ctrl = policy_controllers(sc, load_policy(ppo_path, sc))
     _assert_identical(
-        run_batched(sc, seeds, ctrl, batch=16), run_reference(sc, seeds, ctrl, use_predict=True),
+        run_batched(sc, seeds, ctrl, batch=16, rewards=True),
+        run_reference(sc, seeds, ctrl, use_predict=True),
         exact=False,
     )
 
@@ -134,7 +135,8 @@ def test_batched_equals_pretrained_one_encounter_200_seeds() -> None:
     assert sc is not None
     seeds = eval_seeds(2, 200)
     ctrl = policy_controllers(sc, load_policy(path, sc))
-    _assert_identical(run_batched(sc, seeds, ctrl), run_reference(sc, seeds, ctrl), exact=False)
+    _assert_identical(run_batched(sc, seeds, ctrl, rewards=True), run_reference(sc, seeds, ctrl),
+                      exact=False)
 
 
 def test_batch_size_does_not_change_results(ppo_path: Path) -> None:
@@ -352,3 +354,34 @@ def test_summary_of_a_scenario_without_traffic_is_valid_json() -> None:
     text = json.dumps(s, allow_nan=False)
     assert json.loads(text)["crr"] is None  # no baseline NMAC: undefined
     assert s["baseline"]["outcomes"]["goal"] == 20
+
+
+def test_rewards_and_unread_observations_are_skipped_without_changing_results() -> None:
+    """The engine's default (no rewards; observations only where a controller reads them)
+    against rewards on and every aircraft observed: the same episodes, tracks and metrics to
+    the bit; only ``return`` is NaN, and NaN everywhere, so it cannot pass for a number."""
+    from acas_marl.sim.core import ACCUMULATOR_FIELDS
+    from acas_marl.sim.policies import FlyToGoal
+
+    class ReadsObs(FlyToGoal):
+        uses_obs = True  # the same actions, but the core must write its observation
+
+    path = Path(pretrained.path())
+    sc, _ = training_scenario(path)
+    assert sc is not None
+    seeds = eval_seeds(4, 300)
+    ctrl = policy_controllers(sc, load_policy(path, sc))
+    scripted: list[FlyToGoal] = [FlyToGoal(), ReadsObs()]
+    for p in scripted:
+        p.bind(sc.aircraft[0], sc)
+    for controllers, observed in ((ctrl, ctrl), ({0: scripted[0]}, {0: scripted[1]})):
+        lean = run_batched(sc, seeds, controllers, batch=64, record=20)
+        full = run_batched(sc, seeds, observed, batch=64, record=20, rewards=True)
+        np.testing.assert_array_equal(lean.outcome, full.outcome)
+        np.testing.assert_array_equal(lean.steps, full.steps)
+        np.testing.assert_array_equal(lean.trajectories, full.trajectories)
+        ret = ACCUMULATOR_FIELDS.index("return")
+        keep = [k for k in range(len(ACCUMULATOR_FIELDS)) if k != ret]
+        np.testing.assert_array_equal(lean.acc[:, :, keep], full.acc[:, :, keep])
+        assert np.isnan(lean.metric("return", 0)).all()
+        assert np.isfinite(full.metric("return", 0)).all()

@@ -88,7 +88,7 @@ def test_turn_rates_stay_within_bounds_and_change_only_at_intervals() -> None:
 def test_engine_and_env_fly_the_same_manoeuvring_episodes() -> None:
     sc = load_scenario(TURNS)
     ctrl = baseline_controllers(sc)
-    a = run_batched(sc, np.arange(40), ctrl, batch=16)
+    a = run_batched(sc, np.arange(40), ctrl, batch=16, rewards=True)
     b = run_reference(sc, np.arange(40), ctrl)
     assert np.array_equal(a.outcome, b.outcome)
     assert np.array_equal(a.steps, b.steps)

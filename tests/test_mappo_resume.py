@@ -116,7 +116,8 @@ def test_the_engine_flies_the_actor_as_training_evaluates_it() -> None:
     ev = mappo_run.evaluate(trainer, 32)
     sc = trainer.env.scenario
     ctrl = MappoController(trainer.actor, trainer.arch)
-    res = run_batched(sc, mappo_run.EVAL_SEED + np.arange(32), policy_controllers(sc, ctrl))
+    res = run_batched(sc, mappo_run.EVAL_SEED + np.arange(32), policy_controllers(sc, ctrl),
+                      rewards=True)
     ret = res.acc[:, :, ACCUMULATOR_FIELDS.index("return")]
     assert float(ret.mean()) == pytest.approx(ev["mean_return"], rel=1e-5, abs=1e-4)
     assert float(res.nmac.mean()) == ev["any_collision"]

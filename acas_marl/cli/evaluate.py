@@ -84,6 +84,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also report P(NMAC | avoidable) and the count of unavoidable "
                              "encounters (acas_marl.evaluation.oracle: a turn-hold-return "
                              "search; needs every other aircraft scripted)")
+    parser.add_argument("--rewards", action="store_true",
+                        help="also compute the rewards, for each episode's return (the "
+                             "'return' column and statistic; without: nan and null, and "
+                             "the run is faster)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="fly the episodes as Ray tasks: 'local' (a Ray instance on this "
@@ -189,14 +193,14 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         results = evaluate_on_ray(
             sc, seeds, _recipes(runs, kind, args, ppath), args.ray, args.workers,
             batch=args.batch, record=args.trajectories, record_stride=args.trajectory_stride,
-            show_progress=not args.no_progress)
+            show_progress=not args.no_progress, rewards=args.rewards)
     for name, ctrls in runs.items() if args.ray is None else ():
         with tqdm(total=args.episodes, desc=name, unit="ep", disable=args.no_progress,
                   dynamic_ncols=True, smoothing=0.1, file=sys.stderr) as bar:
             results[name] = run_parallel(
                 sc, seeds, ctrls, workers=args.workers, batch=args.batch,
                 record=args.trajectories, record_stride=args.trajectory_stride,
-                progress=bar.update, initial_states=init,
+                progress=bar.update, initial_states=init, rewards=args.rewards,
             )
     if "policy" not in results:  # --policy baseline: the policy is the baseline
         results["policy"] = results["baseline"]

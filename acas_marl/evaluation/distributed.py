@@ -113,7 +113,7 @@ def shards(n: int, n_shards: int, record: int) -> list[Shard]:
 
 
 def fly_shard(scenario: Scenario, seeds: np.ndarray, recipe: ControllerRecipe, batch: int,
-              record: int, record_stride: int) -> dict[str, Any]:
+              record: int, record_stride: int, rewards: bool = False) -> dict[str, Any]:
     """One shard in a worker: the batched engine on ``seeds``; its arrays and its wall time."""
     try:
         import torch
@@ -122,7 +122,7 @@ def fly_shard(scenario: Scenario, seeds: np.ndarray, recipe: ControllerRecipe, b
     except ImportError:  # pragma: no cover - torch is a core dependency
         pass
     res = run_batched(scenario, seeds, recipe.build(scenario), batch=batch, record=record,
-                      record_stride=record_stride)
+                      record_stride=record_stride, rewards=rewards)
     return {"outcome": res.outcome, "steps": res.steps, "acc": res.acc,
             "trajectories": res.trajectories, "wall_s": res.wall_s, "pid": os.getpid()}
 
@@ -192,11 +192,12 @@ def run_sharded(
     retries: int = 2,
     progress: Callable[[int], None] | None = None,
     task: Callable[..., dict[str, Any]] = fly_shard,
+    rewards: bool = False,
 ) -> EpisodeResults:
     """:func:`run_batched` of ``seeds`` as Ray tasks on the connected cluster, merged.
 
     Args:
-        scenario, seeds, batch, record, record_stride: as for :func:`run_batched`.
+        scenario, seeds, batch, record, record_stride, rewards: as for :func:`run_batched`.
         recipe: how each worker builds the controllers.
         workers: tasks in flight at once (one CPU each).
         shards_per_worker: shards per worker (more shards: finer progress and smaller
@@ -225,7 +226,7 @@ def run_sharded(
 
     def submit(s: Shard) -> Any:
         return remote.remote(sc_ref, seeds[s.lo:s.hi], recipe_ref, batch, s.record,
-                             record_stride)
+                             record_stride, rewards)
 
     queue = list(plan)
     pending: dict[Any, Shard] = {}
@@ -271,6 +272,7 @@ def evaluate_on_ray(
     record: int = 0,
     record_stride: int = 1,
     show_progress: bool = True,
+    rewards: bool = False,
 ) -> dict[str, EpisodeResults]:
     """Each run of ``recipes`` (``{"policy": ..., "baseline": ...}``) through
     :func:`run_sharded` on the cluster at ``address``, with a progress bar per run.
@@ -292,5 +294,5 @@ def evaluate_on_ray(
                       file=sys.stderr) as bar:
                 out[name] = run_sharded(scenario, seeds, recipe, n_workers, batch=batch,
                                         record=record, record_stride=record_stride,
-                                        progress=bar.update)
+                                        progress=bar.update, rewards=rewards)
     return out

@@ -197,6 +197,7 @@ def run_batched(
     record_stride: int = 1,
     progress: Callable[[int], None] | None = None,
     initial_states: np.ndarray | None = None,
+    rewards: bool = False,
 ) -> EpisodeResults:
     """Play the episodes reset with ``seeds``, ``batch`` encounters at a time.
 
@@ -211,6 +212,12 @@ def run_batched(
         progress: called with the number of episodes that just finished.
         initial_states: ``encounters(scenario, seeds)`` if already drawn (a policy and the
             baseline share them); drawn chunk by chunk otherwise.
+        rewards: compute the rewards, and so each episode's ``return``; off by default (the
+            rest of the results does not need them; the ``return`` metric is then NaN).
+
+    The core writes the observations of the aircraft whose controller reads them (a network;
+    a scripted :class:`acas_marl.sim.policies.Policy` unless its ``uses_obs`` is False) and
+    of no other: outcomes, metrics and tracks are the same either way.
 
     Returns:
         The per-episode results, in the order of ``seeds``.
@@ -234,7 +241,8 @@ def run_batched(
     if n == 0:
         return EpisodeResults(scenario, seeds, outcome, steps_out, acc, traj, record_stride)
     M = min(batch, n)
-    core = Core(scenario, M)
+    observe = [i for i, c in ctrl.items() if getattr(c, "uses_obs", True)]
+    core = Core(scenario, M, rewards=rewards, observe=observe)
     slot_ep = np.full(M, -1, dtype=np.int64)
     # one policy_input view dict per aircraft (views stay valid: the core updates in place)
     infos = [core.policy_input(i) for i in range(N)]

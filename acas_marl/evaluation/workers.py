@@ -71,6 +71,7 @@ def run_parallel(
     record_stride: int = 1,
     progress: Callable[[int], None] | None = None,
     initial_states: np.ndarray | None = None,
+    rewards: bool = False,
 ) -> EpisodeResults:
     """:func:`run_batched` on ``workers`` processes; the same arguments and the same results.
 
@@ -90,7 +91,7 @@ def run_parallel(
     if w == 1 or not _can_fork():
         return run_batched(scenario, seeds, controllers, batch=batch, record=record,
                            record_stride=record_stride, progress=progress,
-                           initial_states=initial_states)
+                           initial_states=initial_states, rewards=rewards)
     t0 = time.perf_counter()
     init = encounters(scenario, seeds) if initial_states is None else initial_states
     N = len(scenario.aircraft)
@@ -112,7 +113,7 @@ def run_parallel(
             res = run_batched(
                 scenario, seeds[lo:hi], controllers, batch=batch,
                 record=max(0, min(record, n) - lo), record_stride=record_stride,
-                progress=count, initial_states=init[lo:hi],
+                progress=count, initial_states=init[lo:hi], rewards=rewards,
             )
             out_outcome[lo:hi] = res.outcome
             out_steps[lo:hi] = res.steps

@@ -13,6 +13,7 @@ The kernels are numba functions written in the subset of Python that numba compi
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,7 +52,9 @@ NS = 19
 
 # --- aircraft parameters P[i, :] --------------------------------------------------------------
 P_V, P_AMAX, P_RCOL, P_HAS_GOAL, P_GX, P_GY, P_RGOAL, P_TEAM = range(8)
-NP = 8
+#: 1: the aircraft's observation is written each step; 0: not (no policy reads it)
+P_OBSERVE = 8
+NP = 9
 
 # --- global parameters G[:] -------------------------------------------------------------------
 (
@@ -84,8 +87,10 @@ NP = 8
     G_R_TIMEOUT,
     # observation.intruder_features == "relative": bearing, heading and speed per intruder
     G_INTR_REL,
-) = range(27)
-NG = 27
+    # 1: step rewards, terminal rewards and returns computed; 0: not (NaN)
+    G_REWARDS,
+) = range(28)
+NG = 28
 
 # --- outputs O[e, i, :]: raw SI values, the source of infos and metrics ------------------------
 (
@@ -230,9 +235,10 @@ def _put_relative(OBS: Arr, e: int, i: int, k: int, S: Arr, j: int, normalise: b
     OBS[e, i, k + 4] = S[e, j, S_V] / vmax if normalise else S[e, j, S_V]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _outputs(
-    e: int,
+    rows: Arr,
+    n_rows: int,
     S: Arr,
     ST: Arr,
     steps: Arr,
@@ -246,11 +252,16 @@ def _outputs(
     order: Arr,
     vel: Arr,
 ) -> None:
-    """Geometry, observation and step reward (not the terminal part) of every present aircraft."""
+    """Geometry, observation and step reward (not the terminal part) of every present aircraft
+    of encounters ``rows[:n_rows]``; ``present`` and ``dmin`` have shape (E, N).
+
+    One call per kernel call, not per encounter: each call of a compiled function taking these
+    thirteen arrays, inlined or not, counts their references up and down (atomic operations,
+    ~100 ns), more than the rest of a two-aircraft encounter's step costs.
+    """
     N = S.shape[1]
     dt = G[G_DT]
     T = G[G_T]
-    t = steps[e] * dt
     D = G[G_DIAG]
     vmax = G[G_VMAX]
     d_sep_norm = D + 2.0 * vmax * T
@@ -260,177 +271,190 @@ def _outputs(
     arctan = G[G_AC_ARCTAN] > 0.5
     look = G[G_AC_LOOK] > 0.5
     relative = G[G_INTR_REL] > 0.5
-    # the clock the observation and d_t read: the authors' counts observations (one ahead)
-    t_obs = (steps[e] + 1) * dt if G[G_AC_CLOCK] > 0.5 else t
-    d_t = 1.0 - t_obs / T if G[G_TIME_DISC] > 0.5 else 1.0
-    if d_t < 0.0 and G[G_AC_CLOCK] < 0.5:
-        d_t = 0.0
-    # pairwise geometry, once per pair (d_sep, d_cpa and v_closing are symmetric)
-    for i in range(N):
-        if present[i]:
-            c = S[e, i, S_V]
-            vel[i, 0] = c * S[e, i, S_COS]
-            vel[i, 1] = c * S[e, i, S_SIN]
-            if look:  # one step ahead, heading turned by (a_lat / V) dt degrees
-                psi1 = S[e, i, S_PSI] + math.radians(S[e, i, S_ALAT] / c * dt)
-                vel[i, 2] = c * math.cos(psi1)
-                vel[i, 3] = c * math.sin(psi1)
-                vel[i, 4] = S[e, i, S_X] + vel[i, 2] * dt
-                vel[i, 5] = S[e, i, S_Y] + vel[i, 3] * dt
-    for i in range(N):
-        if not present[i]:
-            continue
-        for j in range(i + 1, N):
-            if present[j]:
-                ds, dc, vc = relative_geometry(
-                    S[e, i, S_X],
-                    S[e, i, S_Y],
-                    vel[i, 0],
-                    vel[i, 1],
-                    S[e, j, S_X],
-                    S[e, j, S_Y],
-                    vel[j, 0],
-                    vel[j, 1],
-                )
-                if look:
-                    _, _, vc = relative_geometry(
-                        vel[i, 4], vel[i, 5], vel[i, 2], vel[i, 3],
-                        vel[j, 4], vel[j, 5], vel[j, 2], vel[j, 3],
+    rewards = G[G_REWARDS] > 0.5
+    clock = G[G_AC_CLOCK] > 0.5
+    time_disc = G[G_TIME_DISC] > 0.5
+    for r in range(n_rows):
+        e = rows[r]
+        t = steps[e] * dt
+        # the clock the observation and d_t read: the authors' counts observations (one ahead)
+        t_obs = (steps[e] + 1) * dt if clock else t
+        d_t = 1.0 - t_obs / T if time_disc else 1.0
+        if d_t < 0.0 and not clock:
+            d_t = 0.0
+        # pairwise geometry, once per pair (d_sep, d_cpa and v_closing are symmetric)
+        for i in range(N):
+            if present[e, i]:
+                c = S[e, i, S_V]
+                vel[i, 0] = c * S[e, i, S_COS]
+                vel[i, 1] = c * S[e, i, S_SIN]
+                if look:  # one step ahead, heading turned by (a_lat / V) dt degrees
+                    psi1 = S[e, i, S_PSI] + math.radians(S[e, i, S_ALAT] / c * dt)
+                    vel[i, 2] = c * math.cos(psi1)
+                    vel[i, 3] = c * math.sin(psi1)
+                    vel[i, 4] = S[e, i, S_X] + vel[i, 2] * dt
+                    vel[i, 5] = S[e, i, S_Y] + vel[i, 3] * dt
+        for i in range(N):
+            if not present[e, i]:
+                continue
+            for j in range(i + 1, N):
+                if present[e, j]:
+                    ds, dc, vc = relative_geometry(
+                        S[e, i, S_X],
+                        S[e, i, S_Y],
+                        vel[i, 0],
+                        vel[i, 1],
+                        S[e, j, S_X],
+                        S[e, j, S_Y],
+                        vel[j, 0],
+                        vel[j, 1],
                     )
-                pair[i, j, 0] = ds
-                pair[i, j, 1] = dc
-                pair[i, j, 2] = vc
-                pair[j, i, 0] = ds
-                pair[j, i, 1] = dc
-                pair[j, i, 2] = vc
-                if arctan:  # eq. 13 with arctan: the sign flips where (v_a - v_t)_x < 0
-                    vx = vel[i, 0] - vel[j, 0]
-                    if vx < 0.0:
-                        pair[i, j, 1] = -dc
-                    elif vx > 0.0:
-                        pair[j, i, 1] = -dc
-    for i in range(N):
-        if not present[i]:
-            continue
-        v = S[e, i, S_V]
-        psi_deg = math.degrees(S[e, i, S_PSI])
-        O[e, i, O_T] = t
-        O[e, i, O_X] = S[e, i, S_X]
-        O[e, i, O_Y] = S[e, i, S_Y]
-        O[e, i, O_PSI] = psi_deg
-        # intruders ordered by threat: closing ones (v_closing <= 0) first, each group nearest first
-        n_int = 0
-        for j in range(N):
-            if j != i and present[j]:
-                order[n_int] = j
-                n_int += 1
-        for a in range(n_int):
-            best = a
-            for b in range(a + 1, n_int):
-                jb = order[b]
-                jbest = order[best]
-                kb = pair[i, jb, 0] + (_FAR if pair[i, jb, 2] > 0.0 else 0.0)
-                kbest = pair[i, jbest, 0] + (_FAR if pair[i, jbest, 2] > 0.0 else 0.0)
-                if kb < kbest:
-                    best = b
-            tmp = order[a]
-            order[a] = order[best]
-            order[best] = tmp
-        if n_int > 0:
-            j0 = order[0]
-            d_sep = pair[i, j0, 0]
-            d_cpa = pair[i, j0, 1]
-            v_cl = pair[i, j0, 2]
-            O[e, i, O_INTRUDER] = j0
-        else:
-            d_sep = math.inf
-            d_cpa = math.inf
-            v_cl = math.inf
-            O[e, i, O_INTRUDER] = -1.0
-        O[e, i, O_D_SEP] = d_sep
-        O[e, i, O_D_CPA] = d_cpa
-        O[e, i, O_V_CLOSING] = v_cl
-        d_safe = G[G_DSAFE_F] * P[i, P_RCOL]
-        O[e, i, O_COST] = 1.0 if dmin[i] < d_safe else 0.0
-        # goal geometry and step reward
-        has_goal = P[i, P_HAS_GOAL] > 0.5
-        if has_goal:
-            d_goal, phi_goal, d_dev = goal_geometry(
-                S[e, i, S_X], S[e, i, S_Y], S[e, i, S_X0], S[e, i, S_Y0], P[i, P_GX], P[i, P_GY]
-            )
-            rphi = r_phi_goal(heading_error_deg(psi_deg, phi_goal), G[G_K_PHI])
-            rcpa = r_d_cpa(d_cpa, d_safe, G[G_K_CPA]) if n_int > 0 else 1.0
-            rdev = r_d_dev(d_dev, S[e, i, S_DDEVMAX], G[G_K_DEV])
-            rgoal = r_d_goal(d_goal, S[e, i, S_DGOALMAX], G[G_K_GOAL])
-            if n_int > 0 and v_cl <= 0.0:  # eq. 26: threat phase
-                r_step = rphi * rcpa * rdev
-            else:  # resolved phase (or no intruder at all)
-                r_step = rphi * rgoal
-        else:
-            d_goal = 0.0
-            phi_goal = 0.0
-            d_dev = 0.0
-            rphi = 0.0
-            rcpa = 0.0
-            rdev = 0.0
-            rgoal = 0.0
-            r_step = 0.0
-        O[e, i, O_D_GOAL] = d_goal
-        O[e, i, O_D_DEV] = d_dev
-        O[e, i, O_PHI_GOAL] = phi_goal
-        O[e, i, O_R_PHI] = rphi
-        O[e, i, O_R_CPA] = rcpa
-        O[e, i, O_R_DEV] = rdev
-        O[e, i, O_R_DGOAL] = rgoal
-        O[e, i, O_R_STEP] = r_step
-        O[e, i, O_D_T] = d_t if has_goal else 0.0
-        # observation (eq. 21, acas_marl.sim.observation), then K intruder triples
-        OBS[e, i, 0] = t_obs / T if normalise else t_obs
-        k = _put_angle(OBS, e, i, 1, psi_deg, S[e, i, S_SIN], S[e, i, S_COS], sincos, normalise)
-        if has_goal:
-            OBS[e, i, k] = d_dev / (v * T) if normalise else d_dev
-            OBS[e, i, k + 1] = d_goal / S[e, i, S_DGOALMAX] if normalise else d_goal
-        else:
-            OBS[e, i, k] = 0.0
-            OBS[e, i, k + 1] = 0.0
-        k += 2
-        if has_goal and sincos:
-            rad = math.radians(phi_goal)
-            k = _put_angle(OBS, e, i, k, phi_goal, math.sin(rad), math.cos(rad), True, normalise)
-        elif has_goal:
-            k = _put_angle(OBS, e, i, k, phi_goal, 0.0, 0.0, False, normalise)
-        else:  # no goal: zeros in either encoding
-            k = _put_angle(OBS, e, i, k, 0.0, 0.0, 0.0, sincos, False)
-        v_norm = v + vmax
-        for m in range(K):
-            if m < n_int:
-                jm = order[m]
-                ds = pair[i, jm, 0]
-                dc = pair[i, jm, 1]
-                vc = pair[i, jm, 2]
-                if normalise:
-                    OBS[e, i, k] = ds / d_sep_norm
-                    OBS[e, i, k + 1] = dc / D
-                    OBS[e, i, k + 2] = vc / v_norm
-                else:
-                    OBS[e, i, k] = ds
-                    OBS[e, i, k + 1] = dc
-                    OBS[e, i, k + 2] = vc
-                if relative:
-                    _put_relative(OBS, e, i, k + 3, S, jm, normalise, vmax)
-            else:  # padding: far away, wide miss, diverging
-                if normalise:
-                    OBS[e, i, k] = 1.0
-                    OBS[e, i, k + 1] = 1.0
-                    OBS[e, i, k + 2] = 1.0
-                else:
-                    OBS[e, i, k] = d_sep_norm
-                    OBS[e, i, k + 1] = d_sep_norm
-                    OBS[e, i, k + 2] = v_norm
-                if relative:  # no bearing, no heading (off the unit circle), speed 0
-                    for f in range(5):
-                        OBS[e, i, k + 3 + f] = 0.0
-            k += 8 if relative else 3
+                    if look:
+                        _, _, vc = relative_geometry(
+                            vel[i, 4], vel[i, 5], vel[i, 2], vel[i, 3],
+                            vel[j, 4], vel[j, 5], vel[j, 2], vel[j, 3],
+                        )
+                    pair[i, j, 0] = ds
+                    pair[i, j, 1] = dc
+                    pair[i, j, 2] = vc
+                    pair[j, i, 0] = ds
+                    pair[j, i, 1] = dc
+                    pair[j, i, 2] = vc
+                    if arctan:  # eq. 13 with arctan: the sign flips where (v_a - v_t)_x < 0
+                        vx = vel[i, 0] - vel[j, 0]
+                        if vx < 0.0:
+                            pair[i, j, 1] = -dc
+                        elif vx > 0.0:
+                            pair[j, i, 1] = -dc
+        for i in range(N):
+            if not present[e, i]:
+                continue
+            v = S[e, i, S_V]
+            psi_deg = math.degrees(S[e, i, S_PSI])
+            O[e, i, O_T] = t
+            O[e, i, O_X] = S[e, i, S_X]
+            O[e, i, O_Y] = S[e, i, S_Y]
+            O[e, i, O_PSI] = psi_deg
+            # intruders ordered by threat: closing ones (v_closing <= 0) first, each group
+            # nearest first
+            n_int = 0
+            for j in range(N):
+                if j != i and present[e, j]:
+                    order[n_int] = j
+                    n_int += 1
+            for a in range(n_int):
+                best = a
+                for b in range(a + 1, n_int):
+                    jb = order[b]
+                    jbest = order[best]
+                    kb = pair[i, jb, 0] + (_FAR if pair[i, jb, 2] > 0.0 else 0.0)
+                    kbest = pair[i, jbest, 0] + (_FAR if pair[i, jbest, 2] > 0.0 else 0.0)
+                    if kb < kbest:
+                        best = b
+                tmp = order[a]
+                order[a] = order[best]
+                order[best] = tmp
+            if n_int > 0:
+                j0 = order[0]
+                d_sep = pair[i, j0, 0]
+                d_cpa = pair[i, j0, 1]
+                v_cl = pair[i, j0, 2]
+                O[e, i, O_INTRUDER] = j0
+            else:
+                d_sep = math.inf
+                d_cpa = math.inf
+                v_cl = math.inf
+                O[e, i, O_INTRUDER] = -1.0
+            O[e, i, O_D_SEP] = d_sep
+            O[e, i, O_D_CPA] = d_cpa
+            O[e, i, O_V_CLOSING] = v_cl
+            d_safe = G[G_DSAFE_F] * P[i, P_RCOL]
+            O[e, i, O_COST] = 1.0 if dmin[e, i] < d_safe else 0.0
+            # goal geometry and step reward
+            has_goal = P[i, P_HAS_GOAL] > 0.5
+            if has_goal:
+                d_goal, phi_goal, d_dev = goal_geometry(
+                    S[e, i, S_X], S[e, i, S_Y], S[e, i, S_X0], S[e, i, S_Y0], P[i, P_GX], P[i, P_GY]
+                )
+                if rewards:
+                    rphi = r_phi_goal(heading_error_deg(psi_deg, phi_goal), G[G_K_PHI])
+                    rcpa = r_d_cpa(d_cpa, d_safe, G[G_K_CPA]) if n_int > 0 else 1.0
+                    rdev = r_d_dev(d_dev, S[e, i, S_DDEVMAX], G[G_K_DEV])
+                    rgoal = r_d_goal(d_goal, S[e, i, S_DGOALMAX], G[G_K_GOAL])
+                    if n_int > 0 and v_cl <= 0.0:  # eq. 26: threat phase
+                        r_step = rphi * rcpa * rdev
+                    else:  # resolved phase (or no intruder at all)
+                        r_step = rphi * rgoal
+                else:  # not asked for: NaN, so that no sum of them passes for a return
+                    rphi = rcpa = rdev = rgoal = r_step = math.nan
+            else:
+                d_goal = 0.0
+                phi_goal = 0.0
+                d_dev = 0.0
+                rphi = 0.0
+                rcpa = 0.0
+                rdev = 0.0
+                rgoal = 0.0
+                r_step = 0.0
+            O[e, i, O_D_GOAL] = d_goal
+            O[e, i, O_D_DEV] = d_dev
+            O[e, i, O_PHI_GOAL] = phi_goal
+            O[e, i, O_R_PHI] = rphi
+            O[e, i, O_R_CPA] = rcpa
+            O[e, i, O_R_DEV] = rdev
+            O[e, i, O_R_DGOAL] = rgoal
+            O[e, i, O_R_STEP] = r_step
+            O[e, i, O_D_T] = d_t if has_goal else 0.0
+            if P[i, P_OBSERVE] < 0.5:  # no policy reads this aircraft's observation
+                continue
+            # observation (eq. 21, acas_marl.sim.observation), then K intruder triples
+            OBS[e, i, 0] = t_obs / T if normalise else t_obs
+            k = _put_angle(OBS, e, i, 1, psi_deg, S[e, i, S_SIN], S[e, i, S_COS], sincos, normalise)
+            if has_goal:
+                OBS[e, i, k] = d_dev / (v * T) if normalise else d_dev
+                OBS[e, i, k + 1] = d_goal / S[e, i, S_DGOALMAX] if normalise else d_goal
+            else:
+                OBS[e, i, k] = 0.0
+                OBS[e, i, k + 1] = 0.0
+            k += 2
+            if has_goal and sincos:
+                rad = math.radians(phi_goal)
+                k = _put_angle(OBS, e, i, k, phi_goal, math.sin(rad), math.cos(rad), True,
+                               normalise)
+            elif has_goal:
+                k = _put_angle(OBS, e, i, k, phi_goal, 0.0, 0.0, False, normalise)
+            else:  # no goal: zeros in either encoding
+                k = _put_angle(OBS, e, i, k, 0.0, 0.0, 0.0, sincos, False)
+            v_norm = v + vmax
+            for m in range(K):
+                if m < n_int:
+                    jm = order[m]
+                    ds = pair[i, jm, 0]
+                    dc = pair[i, jm, 1]
+                    vc = pair[i, jm, 2]
+                    if normalise:
+                        OBS[e, i, k] = ds / d_sep_norm
+                        OBS[e, i, k + 1] = dc / D
+                        OBS[e, i, k + 2] = vc / v_norm
+                    else:
+                        OBS[e, i, k] = ds
+                        OBS[e, i, k + 1] = dc
+                        OBS[e, i, k + 2] = vc
+                    if relative:
+                        _put_relative(OBS, e, i, k + 3, S, jm, normalise, vmax)
+                else:  # padding: far away, wide miss, diverging
+                    if normalise:
+                        OBS[e, i, k] = 1.0
+                        OBS[e, i, k + 1] = 1.0
+                        OBS[e, i, k + 2] = 1.0
+                    else:
+                        OBS[e, i, k] = d_sep_norm
+                        OBS[e, i, k + 1] = d_sep_norm
+                        OBS[e, i, k + 2] = v_norm
+                    if relative:  # no bearing, no heading (off the unit circle), speed 0
+                        for f in range(5):
+                            OBS[e, i, k + 3 + f] = 0.0
+                k += 8 if relative else 3
 
 
 @njit(cache=True, error_model="numpy")
@@ -489,18 +513,20 @@ def reset_kernel(
             S[e, i, S_ALAT] = 0.0
             flies = init[kk, i, 4] > 0.5 if wide else True
             ST[e, i] = ACTIVE if flies else IDLE
-            present[i] = flies
+            present[e, i] = flies
         for i in range(N):
-            dmin[i] = math.inf
+            dmin[e, i] = math.inf
             for j in range(N):
-                if j != i and present[i] and present[j]:
+                if j != i and present[e, i] and present[e, j]:
                     dx = S[e, i, S_X] - S[e, j, S_X]
                     dy = S[e, i, S_Y] - S[e, j, S_Y]
                     d = math.sqrt(dx * dx + dy * dy)
-                    dmin[i] = min(dmin[i], d)
-        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order, vel)
+                    dmin[e, i] = min(dmin[e, i], d)
+    _outputs(idx, idx.shape[0], S, ST, steps, P, G, O, OBS, present, dmin, pair, order, vel)
+    for kk in range(idx.shape[0]):
+        e = idx[kk]
         for i in range(N):
-            S[e, i, A_MIN_DSEP] = dmin[i]
+            S[e, i, A_MIN_DSEP] = dmin[e, i]
             O[e, i, O_R_STEP] = 0.0
             O[e, i, O_R_TERM] = 0.0
             O[e, i, O_REWARD] = 0.0
@@ -524,6 +550,7 @@ def step_kernel(
     old: Arr,
     flags: Arr,
     hit: Arr,
+    rows: Arr,
 ) -> None:
     """Advance every live encounter by one step with ``actions[e, i]`` in [-1, 1] (clipped)."""
     E, N = ST.shape
@@ -537,21 +564,24 @@ def step_kernel(
     for i in range(N):
         if P[i, P_HAS_GOAL] > 0.5:
             any_goal = True
+    n_live = 0
     for e in range(E):
         live = False
         for i in range(N):
-            present[i] = ST[e, i] == ACTIVE
-            if present[i]:
+            present[e, i] = ST[e, i] == ACTIVE
+            if present[e, i]:
                 live = True
         if not live:
             continue
+        rows[n_live] = e
+        n_live += 1
         # 1. kinematics (eqs. 1-3)
         for i in range(N):
             old[i, 0] = S[e, i, S_X]
             old[i, 1] = S[e, i, S_Y]
-            flags[i] = 0
-            dmin[i] = math.inf
-            if present[i]:
+            flags[e, i] = 0
+            dmin[e, i] = math.inf
+            if present[e, i]:
                 a = actions[e, i]
                 if a > 1.0:
                     a = 1.0
@@ -588,16 +618,15 @@ def step_kernel(
                 S[e, i, S_SIN] = s
                 S[e, i, A_PATH] += v * dt
         steps[e] += 1
-        t = steps[e] * dt
         # 2. collision: separation below R_i + R_j at any time in the step (the authors':
         # at its end); hit: 1 collided, 2 inside the goal circle
         for i in range(N):
-            hit[i] = 0
+            hit[e, i] = 0
         for i in range(N):
-            if not present[i]:
+            if not present[e, i]:
                 continue
             for j in range(i + 1, N):
-                if not present[j]:
+                if not present[e, j]:
                     continue
                 if end_tests:
                     d = math.hypot(S[e, i, S_X] - S[e, j, S_X], S[e, i, S_Y] - S[e, j, S_Y])
@@ -612,17 +641,17 @@ def step_kernel(
                         S[e, j, S_X],
                         S[e, j, S_Y],
                     )
-                dmin[i] = min(dmin[i], d)
-                dmin[j] = min(dmin[j], d)
+                dmin[e, i] = min(dmin[e, i], d)
+                dmin[e, j] = min(dmin[e, j], d)
                 if d < P[i, P_RCOL] + P[j, P_RCOL]:
-                    flags[i] = COLLISION
-                    flags[j] = COLLISION
-                    hit[i] = 1
-                    hit[j] = 1
+                    flags[e, i] = COLLISION
+                    flags[e, j] = COLLISION
+                    hit[e, i] = 1
+                    hit[e, j] = 1
         # 3. goal, 4. timeout (the authors': timeout first)
         timeout = steps[e] >= max_steps
         for i in range(N):
-            if present[i] and (flags[i] == 0 or tfirst):
+            if present[e, i] and (flags[e, i] == 0 or tfirst):
                 if P[i, P_HAS_GOAL] > 0.5:
                     # swept like the collision test: the goal counts when the chord of the
                     # step passes within R_goal of it, so a large dt cannot jump over it
@@ -635,43 +664,48 @@ def step_kernel(
                             old[i, 0], old[i, 1], S[e, i, S_X], S[e, i, S_Y], gx, gy, gx, gy
                         )
                     if dg < P[i, P_RGOAL]:
-                        hit[i] += 2
-                        if flags[i] == 0:
-                            flags[i] = GOAL
-                if timeout and (flags[i] == 0 or tfirst):
-                    flags[i] = TIMEOUT
+                        hit[e, i] += 2
+                        if flags[e, i] == 0:
+                            flags[e, i] = GOAL
+                if timeout and (flags[e, i] == 0 or tfirst):
+                    flags[e, i] = TIMEOUT
         # an aircraft without a goal stops when no aircraft with a goal flies any more
         if any_goal:
             goal_left = False
             for i in range(N):
-                if present[i] and flags[i] == 0 and P[i, P_HAS_GOAL] > 0.5:
+                if present[e, i] and flags[e, i] == 0 and P[i, P_HAS_GOAL] > 0.5:
                     goal_left = True
             if not goal_left:
                 for i in range(N):
-                    if present[i] and flags[i] == 0:
-                        flags[i] = TIMEOUT
-        # 5. geometry, observation and step reward at the new state
-        _outputs(e, S, ST, steps, P, G, O, OBS, present, dmin, pair, order, vel)
+                    if present[e, i] and flags[e, i] == 0:
+                        flags[e, i] = TIMEOUT
+    # 5. geometry, observation and step reward at the new state
+    _outputs(rows, n_live, S, ST, steps, P, G, O, OBS, present, dmin, pair, order, vel)
+    for r in range(n_live):
+        e = rows[r]
+        t = steps[e] * dt
         # 6. terminal reward (eq. 25), total reward (eq. 23), accumulators
         for i in range(N):
-            if not present[i]:
+            if not present[e, i]:
                 continue
             r_term = 0.0
             if P[i, P_HAS_GOAL] > 0.5 and tfirst:  # the authors': apart from the outcome
-                if hit[i] & 1:
+                if hit[e, i] & 1:
                     r_term += G[G_R_COL]
-                if hit[i] & 2:
+                if hit[e, i] & 2:
                     r_term += G[G_R_GOAL]
             elif P[i, P_HAS_GOAL] > 0.5:
-                if flags[i] == GOAL:
+                if flags[e, i] == GOAL:
                     r_term = G[G_R_GOAL]
-                elif flags[i] == COLLISION:
+                elif flags[e, i] == COLLISION:
                     r_term = G[G_R_COL]
-                elif flags[i] == TIMEOUT:
+                elif flags[e, i] == TIMEOUT:
                     r_term = G[G_R_TIMEOUT]
+            if G[G_REWARDS] < 0.5:
+                r_term = math.nan
             O[e, i, O_R_TERM] = r_term
             O[e, i, O_REWARD] = O[e, i, O_D_T] * O[e, i, O_R_STEP] + r_term
-            S[e, i, A_MIN_DSEP] = min(S[e, i, A_MIN_DSEP], dmin[i])
+            S[e, i, A_MIN_DSEP] = min(S[e, i, A_MIN_DSEP], dmin[e, i])
             vc = O[e, i, O_V_CLOSING]
             if vc <= 0.0:
                 S[e, i, A_MIN_DCPA] = min(S[e, i, A_MIN_DCPA], abs(O[e, i, O_D_CPA]))
@@ -682,18 +716,18 @@ def step_kernel(
             total = 0.0
             n_team = 0
             for i in range(N):
-                if present[i] and P[i, P_TEAM] > 0.5:
+                if present[e, i] and P[i, P_TEAM] > 0.5:
                     total += O[e, i, O_REWARD]
                     n_team += 1
             if n_team > 0:
                 for i in range(N):
-                    if present[i] and P[i, P_TEAM] > 0.5:
+                    if present[e, i] and P[i, P_TEAM] > 0.5:
                         O[e, i, O_REWARD] = total / n_team
         for i in range(N):
-            if present[i]:
+            if present[e, i]:
                 S[e, i, A_RETURN] += O[e, i, O_REWARD]
-                if flags[i] != 0:
-                    ST[e, i] = flags[i]
+                if flags[e, i] != 0:
+                    ST[e, i] = flags[e, i]
                     S[e, i, A_T_END] = t
 
 
@@ -731,6 +765,7 @@ def pack(scenario: Scenario) -> _Packed:
             P[i, P_GY] = ac.goal.y
             P[i, P_RGOAL] = ac.goal.radius
         P[i, P_TEAM] = 1.0 if (team and ac.control == "learn" and ac.goal is not None) else 0.0
+        P[i, P_OBSERVE] = 1.0
     r = sc.reward
     G = np.zeros(NG)
     G[G_DT] = sc.dt
@@ -760,6 +795,7 @@ def pack(scenario: Scenario) -> _Packed:
         G[k] = 1.0 if on else 0.0
     G[G_R_TIMEOUT] = r.r_timeout
     G[G_INTR_REL] = 1.0 if layout.relative else 0.0
+    G[G_REWARDS] = 1.0
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(G))):
         raise ScenarioError(
             f"scenario {sc.name!r}: a parameter is not finite; expected finite numbers "
@@ -779,7 +815,13 @@ class Core:
         obs: observations, shape (E, N, obs_dim), float32.
     """
 
-    def __init__(self, scenario: Scenario, n_encounters: int = 1) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        n_encounters: int = 1,
+        rewards: bool = True,
+        observe: Sequence[int] | None = None,
+    ) -> None:
         if n_encounters < 1:
             raise ValueError(f"n_encounters must be >= 1, got {n_encounters}")
         self.scenario = scenario
@@ -787,6 +829,17 @@ class Core:
         self.P = packed.P
         self.G = packed.G
         E, N = n_encounters, len(scenario.aircraft)
+        self.rewards = bool(rewards)
+        self.G[G_REWARDS] = 1.0 if rewards else 0.0
+        if observe is not None:
+            bad = [i for i in observe if not 0 <= int(i) < N]
+            if bad:
+                raise ValueError(f"observe: aircraft {bad} not in 0..{N - 1}")
+            self.P[:, P_OBSERVE] = 0.0
+            for i in observe:
+                self.P[int(i), P_OBSERVE] = 1.0
+        #: the aircraft whose observations :attr:`obs` holds (the others' rows stay 0)
+        self.observed = tuple(int(i) for i in np.flatnonzero(self.P[:, P_OBSERVE] > 0.5))
         self.n_encounters = E
         self.n_aircraft = N
         self.layout = ObservationLayout.of(scenario)
@@ -796,14 +849,16 @@ class Core:
         self.steps = np.zeros(E, dtype=np.int64)
         self.O = np.zeros((E, N, NO))
         self.obs = np.zeros((E, N, self.obs_dim), dtype=np.float32)
-        self._present = np.zeros(N, dtype=np.bool_)
-        self._dmin = np.zeros(N)
+        # per-encounter scratch of the kernels (E, N), and the rows they step
+        self._present = np.zeros((E, N), dtype=np.bool_)
+        self._dmin = np.zeros((E, N))
         self._pair = np.zeros((N, N, 3))
         self._order = np.zeros(max(N, 1), dtype=np.int64)
         self._old = np.zeros((N, 2))
         self._vel = np.zeros((N, 6))
-        self._flags = np.zeros(N, dtype=np.int64)
-        self._hit = np.zeros(N, dtype=np.int64)
+        self._flags = np.zeros((E, N), dtype=np.int64)
+        self._hit = np.zeros((E, N), dtype=np.int64)
+        self._rows = np.zeros(E, dtype=np.int64)
         self._policy_inputs: dict[int, dict[str, np.ndarray]] = {}
         #: each encounter's turn rates (deg/s), columns 5 on of its initial-state row
         self.turn_rates = np.zeros((E, N, max(1, scenario.turn_columns)))
@@ -862,6 +917,7 @@ class Core:
             self._old,
             self._flags,
             self._hit,
+            self._rows,
         )
 
     @property

@@ -60,6 +60,10 @@ class Policy:
     #: finished batch, finished rows included, although it reads its ``info`` (each row's
     #: action depends on that row alone, finished rows are cheap): no subset then.
     whole_batch: bool = False
+    #: Whether :meth:`act` reads the values of its ``obs`` argument (False lets the batched
+    #: engine's core skip writing this aircraft's observation: ``obs`` keeps its shape and
+    #: holds zeros). True unless a subclass says otherwise, so a user's policy is safe.
+    uses_obs: bool = True
 
     def bind(self, aircraft: AircraftSpec, scenario: Scenario) -> None:
         self.aircraft = aircraft
@@ -73,6 +77,7 @@ class StraightFlight(Policy):
     """a_lat = 0: the paper's traffic, and its fly-to-goal baseline (which starts on course)."""
 
     uses_info = False
+    uses_obs = False  # only its batch size
 
     def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
         return np.zeros(obs.shape[0])
@@ -85,6 +90,8 @@ class FlyToGoal(Policy):
         tau: time constant (s) of the heading loop; the heading error decays as exp(-t / tau)
             where the limit is not reached.
     """
+
+    uses_obs = False
 
     def __init__(self, tau: float = 0.5) -> None:
         if tau <= 0:
@@ -108,6 +115,8 @@ class Turns(Policy):
     flown for its interval (a_lat = V omega, |omega| <= ``max_rate``, within the aircraft's
     limit). The rates come with the encounter (``info["turn_rates"]``, drawn from the
     encounter's seeded generator or fixed in the file: docs/scenarios.md, "Manoeuvres")."""
+
+    uses_obs = False
 
     def bind(self, aircraft: AircraftSpec, scenario: Scenario) -> None:
         check_turns(aircraft, scenario)

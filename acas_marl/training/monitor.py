@@ -53,7 +53,8 @@ def batched_episodes(model: Any, scenario: Scenario, seeds: np.ndarray) -> dict[
     :class:`acas_marl.envs.shared_policy.JointEvalEnv` counts it (collision if any aircraft
     collided, goal if every learning aircraft with a goal reached it, else timeout).
     """
-    res = run_batched(scenario, seeds, policy_controllers(scenario, SB3Controller(model)))
+    res = run_batched(scenario, seeds, policy_controllers(scenario, SB3Controller(model)),
+                      rewards=True)
     learners = [i for i, ac in enumerate(scenario.aircraft) if ac.control == "learn"]
     returns = res.acc[:, learners, ACCUMULATOR_FIELDS.index("return")].sum(axis=1)
     if len(learners) == 1:
