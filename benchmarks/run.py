@@ -356,10 +356,10 @@ def _evaluation_rate(ev: Any, sc: Any, ctrl: Any, seeds: np.ndarray, workers: in
                      batch: int) -> float:
     """Encounter-steps/s of what ``acas-marl evaluate`` computes: the encounters drawn, the
     policy's and the baseline's runs on them, both summaries and the comparison."""
-    from acas_marl.evaluation.workers import run_parallel
+    from acas_marl.evaluation.workers import encounters_parallel, run_parallel
 
     t0 = time.perf_counter()
-    init = ev.encounters(sc, seeds)
+    init = encounters_parallel(sc, seeds, workers)
     runs = [run_parallel(sc, seeds, c, workers=workers, batch=batch, initial_states=init)
             for c in (ev.policy_controllers(sc, ctrl), ev.baseline_controllers(sc))]
     ev.compare(runs[0], runs[1])

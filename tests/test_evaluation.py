@@ -385,3 +385,16 @@ def test_rewards_and_unread_observations_are_skipped_without_changing_results() 
         np.testing.assert_array_equal(lean.acc[:, :, keep], full.acc[:, :, keep])
         assert np.isnan(lean.metric("return", 0)).all()
         assert np.isfinite(full.metric("return", 0)).all()
+
+
+def test_smallest_is_the_head_of_a_stable_argsort() -> None:
+    from acas_marl.evaluation.summary import smallest
+
+    rng = np.random.default_rng(3)
+    for _trial in range(300):
+        n = int(rng.integers(1, 60))
+        v = rng.integers(0, 6, n).astype(np.float64)  # many ties
+        v[rng.random(n) < 0.2] = np.nan
+        v[rng.random(n) < 0.1] = np.inf
+        k = int(rng.integers(0, n + 3))
+        np.testing.assert_array_equal(smallest(v, k), np.argsort(v, kind="stable")[:k])

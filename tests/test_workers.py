@@ -87,3 +87,20 @@ def test_small_runs_and_one_worker_stay_in_process() -> None:
     _same(run_batched(sc, seeds, ctrls, batch=64), run_parallel(sc, seeds, ctrls, batch=64))
     with pytest.raises(ValueError, match="workers must be >= 1"):
         run_parallel(sc, seeds, ctrls, workers=0)
+
+
+@pytest.mark.parametrize("name", ["paper", "random_encounters", "two_intruders"])
+def test_encounters_drawn_by_two_workers_are_the_one_process_draw(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from acas_marl.evaluation import workers
+
+    monkeypatch.setattr(workers, "MIN_DRAW_SHARD", 100)  # fork for a small draw
+    sc = resolve_scenario(name)
+    seeds = np.arange(10**9, 10**9 + 1001)
+    np.testing.assert_array_equal(workers.encounters_parallel(sc, seeds, 2),
+                                  encounters(sc, seeds))
+    np.testing.assert_array_equal(workers.encounters_parallel(sc, seeds[:150], 2),
+                                  encounters(sc, seeds[:150]))  # one shard: in process
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        workers.encounters_parallel(sc, seeds, 0)

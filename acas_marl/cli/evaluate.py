@@ -16,7 +16,6 @@ from acas_marl.evaluation.engine import (
     EpisodeResults,
     baseline_controllers,
     d_safe,
-    encounters,
     policy_controllers,
     primary_aircraft,
     scripted_controllers,
@@ -37,7 +36,7 @@ from acas_marl.evaluation.oracle import (
 )
 from acas_marl.evaluation.report import BASELINE, format_report
 from acas_marl.evaluation.summary import compare, summarize
-from acas_marl.evaluation.workers import default_workers, run_parallel
+from acas_marl.evaluation.workers import default_workers, encounters_parallel, run_parallel
 from acas_marl.policy_file import is_mappo_policy
 from acas_marl.run_record import apply_policy_settings, resolve_policy, scenario_for
 from acas_marl.seeding import EVAL_SEED_BASE, eval_seeds
@@ -188,7 +187,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     from tqdm import tqdm
 
     # drawn once for both runs here (Ray workers draw their own shards')
-    init = encounters(sc, seeds) if args.ray is None or args.oracle else None
+    init = (encounters_parallel(sc, seeds, args.workers) if args.ray is None or args.oracle
+            else None)
     if args.ray is not None:  # the same runs as Ray tasks (acas_marl.evaluation.distributed)
         results = evaluate_on_ray(
             sc, seeds, _recipes(runs, kind, args, ppath), args.ray, args.workers,

@@ -111,7 +111,10 @@ class EpisodeResults:
     @property
     def nmac(self) -> np.ndarray:
         """Episodes in which some aircraft collided (an NMAC), shape (n,) bool."""
-        return np.any(self.outcome == COLLISION, axis=1)
+        hit = self.outcome[:, 0] == COLLISION  # column by column: the same as np.any over
+        for j in range(1, self.outcome.shape[1]):  # axis 1, several times faster for few
+            hit |= self.outcome[:, j] == COLLISION  # aircraft
+        return hit
 
 
 def all_controllers(

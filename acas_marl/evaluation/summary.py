@@ -22,9 +22,26 @@ def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def smallest(values: np.ndarray, k: int) -> np.ndarray:
+    """The indices of the ``k`` smallest values, smallest first, ties in index order: the
+    first ``k`` of ``np.argsort(values, kind="stable")`` (NaN last), without sorting all."""
+    v = np.asarray(values)
+    n = int(v.shape[0])
+    k = max(0, min(int(k), n))
+    if k == 0 or k == n:
+        return np.argsort(v, kind="stable")[:k]
+    kth = np.partition(v, k - 1)[k - 1]
+    if np.isnan(kth):  # fewer than k numbers: NaNs make up the rest, in index order
+        return np.argsort(v, kind="stable")[:k]
+    cand = np.flatnonzero(v <= kth)  # every value up to the k-th, ties included, in order
+    return cand[np.argsort(v[cand], kind="stable")[:k]]
+
+
 def _describe(values: np.ndarray) -> dict[str, float | int | None]:
     v = np.asarray(values, dtype=np.float64)
-    v = v[np.isfinite(v)]
+    finite = np.isfinite(v)
+    if not finite.all():
+        v = v[finite]
     if v.size == 0:
         return {"n": 0, "mean": None, "std": None, "min": None, "p05": None, "median": None,
                 "p95": None, "max": None}
@@ -57,7 +74,7 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
     ds = d_safe(sc, i)
     k_los = int(np.count_nonzero(min_sep < ds))
     goal = out == GOAL
-    order = np.argsort(min_sep, kind="stable")[: min(worst, n)]
+    order = smallest(min_sep, worst)
     worst_rows = [
         {
             "episode": int(e), "seed": int(res.seeds[e]), "outcome": Outcome(int(out[e])).label,
@@ -103,10 +120,11 @@ def compare(
     if not np.array_equal(policy.seeds, baseline.seeds):
         raise ValueError("policy and baseline must be evaluated on the same seeds")
     n = policy.n
-    k1 = int(np.count_nonzero(policy.nmac))
-    k2 = int(np.count_nonzero(baseline.nmac))
+    nmac1, nmac2 = policy.nmac, baseline.nmac
+    k1 = int(np.count_nonzero(nmac1))
+    k2 = int(np.count_nonzero(nmac2))
     crr, lo, hi = rate_ratio_interval(k1, n, k2, n, alpha) if n else (math.nan, 0.0, math.inf)
-    mc = mcnemar_exact(policy.nmac, baseline.nmac)
+    mc = mcnemar_exact(nmac1, nmac2)
     return {
         "crr": _finite(crr),
         "crr_ci95": [_finite(lo), _finite(hi)],

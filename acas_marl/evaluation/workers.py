@@ -32,7 +32,7 @@ from acas_marl.evaluation.engine import EpisodeResults, encounters, run_batched,
 from acas_marl.sim.core import A_PATH, A_T_END
 from acas_marl.sim.scenario import Scenario
 
-__all__ = ["default_workers", "run_parallel"]
+__all__ = ["default_workers", "encounters_parallel", "run_parallel"]
 
 
 def default_workers() -> int:
@@ -54,6 +54,72 @@ def _shared(shape: tuple[int, ...], dtype: Any, fill: float | int = 0) -> np.nda
     arr = np.frombuffer(buf, dtype=dtype, count=int(np.prod(shape))).reshape(shape)
     arr[...] = fill
     return arr
+
+
+def _forked(work: Callable[[int, int, int], None], shards: list[tuple[int, int]], what: str,
+            poll: Callable[[], None] | None = None) -> None:
+    """``work(k, lo, hi)`` for each shard ``k`` in its own forked process, ``poll()`` every
+    50 ms while they run; the first failure's traceback in a RuntimeError."""
+    ctx = mp.get_context("fork")
+    errors = ctx.SimpleQueue()
+
+    def target(k: int, lo: int, hi: int) -> None:
+        try:
+            work(k, lo, hi)
+        except BaseException:
+            errors.put(f"worker {k} (episodes {lo}-{hi - 1}): {traceback.format_exc()}")
+            os._exit(1)
+        os._exit(0)
+
+    procs = [ctx.Process(target=target, args=(k, lo, hi), daemon=True)
+             for k, (lo, hi) in enumerate(shards)]
+    try:
+        for p in procs:
+            p.start()
+        while any(p.is_alive() for p in procs):
+            time.sleep(0.05 if poll is not None else 0.005)
+            if poll is not None:
+                poll()
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+            p.join()
+    failed = [p for p in procs if p.exitcode != 0]
+    if failed:
+        msg = errors.get() if not errors.empty() else (
+            f"a worker exited with code {failed[0].exitcode}")
+        raise RuntimeError(f"{what} failed: {msg}")
+
+
+#: Fewer encounters than this per worker are drawn in this process (a fork costs more).
+MIN_DRAW_SHARD = 50_000
+
+
+def encounters_parallel(scenario: Scenario, seeds: np.ndarray | Sequence[int],
+                        workers: int | None = None) -> np.ndarray:
+    """:func:`acas_marl.evaluation.engine.encounters` drawn by ``workers`` forked processes,
+    each a contiguous shard of the seeds: the same array (each row comes from its own seed).
+
+    Runs in this process where fork is missing or the draw is small (fewer than
+    :data:`MIN_DRAW_SHARD` seeds a worker).
+    """
+    seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+    n = int(seeds.shape[0])
+    w = default_workers() if workers is None else int(workers)
+    if w < 1:
+        raise ValueError(f"workers must be >= 1, got {w}")
+    w = min(w, n // MIN_DRAW_SHARD)
+    if w <= 1 or not _can_fork():
+        return encounters(scenario, seeds)
+    first = encounters(scenario, seeds[:1])  # its shape and dtype, and any error, here
+    out = _shared((n, *first.shape[1:]), first.dtype)
+
+    def work(k: int, lo: int, hi: int) -> None:
+        out[lo:hi] = encounters(scenario, seeds[lo:hi])
+
+    _forked(work, _shards(n, w), "drawing the encounters")
+    return out
 
 
 def _shards(n: int, workers: int) -> list[tuple[int, int]]:
@@ -93,7 +159,8 @@ def run_parallel(
                            record_stride=record_stride, progress=progress,
                            initial_states=initial_states, rewards=rewards)
     t0 = time.perf_counter()
-    init = encounters(scenario, seeds) if initial_states is None else initial_states
+    init = (encounters_parallel(scenario, seeds, w) if initial_states is None
+            else initial_states)
     N = len(scenario.aircraft)
     out_outcome = _shared((n, N), np.int8)
     out_steps = _shared((n,), np.int64)
@@ -102,49 +169,30 @@ def run_parallel(
     out_traj = _shared(tshape, np.float32, np.nan) if tshape[0] else None
     done = _shared((w,), np.int64)
     shards = _shards(n, w)
-    ctx = mp.get_context("fork")
-    errors = ctx.SimpleQueue()
 
     def work(k: int, lo: int, hi: int) -> None:
-        try:
-            def count(m: int) -> None:
-                done[k] += m
+        def count(m: int) -> None:
+            done[k] += m
 
-            res = run_batched(
-                scenario, seeds[lo:hi], controllers, batch=batch,
-                record=max(0, min(record, n) - lo), record_stride=record_stride,
-                progress=count, initial_states=init[lo:hi], rewards=rewards,
-            )
-            out_outcome[lo:hi] = res.outcome
-            out_steps[lo:hi] = res.steps
-            out_acc[lo:hi] = res.acc
-            if out_traj is not None and res.trajectories is not None:
-                out_traj[lo : lo + res.trajectories.shape[0]] = res.trajectories
-        except BaseException:
-            errors.put(f"worker {k} (episodes {lo}-{hi - 1}): {traceback.format_exc()}")
-            os._exit(1)
-        os._exit(0)
+        res = run_batched(
+            scenario, seeds[lo:hi], controllers, batch=batch,
+            record=max(0, min(record, n) - lo), record_stride=record_stride,
+            progress=count, initial_states=init[lo:hi], rewards=rewards,
+        )
+        out_outcome[lo:hi] = res.outcome
+        out_steps[lo:hi] = res.steps
+        out_acc[lo:hi] = res.acc
+        if out_traj is not None and res.trajectories is not None:
+            out_traj[lo : lo + res.trajectories.shape[0]] = res.trajectories
 
-    procs = [ctx.Process(target=work, args=(k, lo, hi), daemon=True)
-             for k, (lo, hi) in enumerate(shards)]
     reported = 0
-    try:
-        for p in procs:
-            p.start()
-        while any(p.is_alive() for p in procs):
-            time.sleep(0.05)
-            reported = _report(done, reported, progress)
+
+    def poll() -> None:
+        nonlocal reported
         reported = _report(done, reported, progress)
-    finally:
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-            p.join()
-    failed = [p for p in procs if p.exitcode != 0]
-    if failed:
-        msg = errors.get() if not errors.empty() else (
-            f"a worker exited with code {failed[0].exitcode}")
-        raise RuntimeError(f"parallel evaluation failed: {msg}")
+
+    _forked(work, shards, "parallel evaluation", poll)
+    poll()
     return EpisodeResults(
         scenario, seeds, np.array(out_outcome), np.array(out_steps), np.array(out_acc),
         None if out_traj is None else np.array(out_traj), record_stride,
