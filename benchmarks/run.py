@@ -353,9 +353,10 @@ def _evaluate_cli(cfg: argparse.Namespace, rows: list[Row]) -> list[Row]:
 
 # --- (e) the whole evaluation ----------------------------------------------------------------
 def _evaluation_rate(ev: Any, sc: Any, ctrl: Any, seeds: np.ndarray, workers: int,
-                     batch: int) -> float:
+                     batch: int | None = None) -> float:
     """Encounter-steps/s of what ``acas-marl evaluate`` computes: the encounters drawn, the
-    policy's and the baseline's runs on them, both summaries and the comparison."""
+    policy's and the baseline's runs on them (each with evaluate's default batch unless
+    ``batch`` is given), both summaries and the comparison."""
     from acas_marl.evaluation.workers import encounters_parallel, run_parallel
 
     t0 = time.perf_counter()
@@ -385,11 +386,11 @@ def section_e(cfg: argparse.Namespace) -> list[Row]:
     init = _encounters(cfg.encounters)
     batch = baselines.NumpyBatch(cfg.encounters)
     _numpy_rate(batch, init, 2)
-    _evaluation_rate(ev, sc, ctrl, seeds[: 2 * cfg.encounters], 1, cfg.encounters)  # warm-up
+    _evaluation_rate(ev, sc, ctrl, seeds[: 2 * cfg.encounters], 1)  # warm-up
     fns: list[Callable[[], float]] = [lambda: _numpy_rate(batch, init, cfg.core_steps)]
     names = ["plain numpy straight flight (section (b)'s baseline)"]
     for w in sorted({1, cores}):
-        fns.append(lambda w=w: _evaluation_rate(ev, sc, ctrl, seeds, w, cfg.encounters))
+        fns.append(lambda w=w: _evaluation_rate(ev, sc, ctrl, seeds, w))
         names.append(f"evaluate, {w} worker{'s' if w > 1 else ''}")
     res = interleaved(fns, cfg.heavy_repeats)
     rows = [Row(sec, names[0], res[0], "enc-steps/s")]

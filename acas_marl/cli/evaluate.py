@@ -65,8 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None,
                         help="scenario name or YAML path (default: the scenario.yaml beside the "
                              "policy if there is one, else paper)")
-    parser.add_argument("--batch", type=int, default=4096,
-                        help="encounters simulated at once (default 4096)")
+    parser.add_argument("--batch", type=int, default=None,
+                        help="encounters simulated at once (default: 4096 for a run a network "
+                             "flies, 2048 for scripted runs such as the baseline; results do "
+                             "not depend on it)")
     parser.add_argument("--workers", type=int, default=None,
                         help="processes sharing the encounters (default: every core this "
                              f"process may use, {default_workers()} here); with --ray: Ray "
@@ -138,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     if args.episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.batch < 1:
+    if args.batch is not None and args.batch < 1:
         raise UserError(f"--batch must be >= 1, got {args.batch}")
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
@@ -219,7 +221,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
             + ([] if args.scenario is None else ["--scenario", args.scenario])
         ) + " --seed SEED --out encounter.gif",
         "policy_path": None if ppath is None else str(ppath),
-        "batch": args.batch,
+        "batch": {name: res.extra.get("batch", args.batch) for name, res in results.items()},
         "workers": (default_workers() if args.workers is None else args.workers)
                    if args.ray is None else results["baseline"].extra["workers"],
         "primary_aircraft": sc.aircraft[i0].name,

@@ -108,21 +108,23 @@ class SB3Controller:
     def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
         torch = self._torch
         p = self.policy
+        if self._plan is not None:
+            # detached weights and plain buffers: no graph is recorded, no_grad is not needed
+            h, *outs = self._plan_buffers(obs.shape[0])
+            h.numpy()[:] = obs
+            k = 0
+            for op, w, b in self._plan:
+                if op == "linear":
+                    h = torch.addmm(b, h, w, out=outs[k])
+                    k += 1
+                elif op == "tanh":
+                    h = h.tanh_()
+                elif op == "relu":
+                    h = h.relu_()
+            a = np.empty(obs.shape[0])  # a new array: callers may keep it
+            np.copyto(a, h.numpy().reshape(-1))
+            return np.clip(a, self.low, self.high, out=a)
         with torch.no_grad():
-            if self._plan is not None:
-                h, *outs = self._plan_buffers(obs.shape[0])
-                h.numpy()[:] = obs
-                k = 0
-                for op, w, b in self._plan:
-                    if op == "linear":
-                        h = torch.addmm(b, h, w, out=outs[k])
-                        k += 1
-                    elif op == "tanh":
-                        h = h.tanh_()
-                    elif op == "relu":
-                        h = h.relu_()
-                a = h.numpy().reshape(-1).astype(np.float64)
-                return np.clip(a, self.low, self.high)
             x = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32))
             if self._actor_critic:
                 features = p.extract_features(x, p.pi_features_extractor)

@@ -38,6 +38,7 @@ from acas_marl.evaluation.controllers import Controller, load_policy
 from acas_marl.evaluation.engine import (
     EpisodeResults,
     baseline_controllers,
+    default_batch,
     policy_controllers,
     run_batched,
     scripted_controllers,
@@ -185,7 +186,7 @@ def run_sharded(
     seeds: np.ndarray,
     recipe: ControllerRecipe,
     workers: int,
-    batch: int = 4096,
+    batch: int | None = None,
     record: int = 0,
     record_stride: int = 1,
     shards_per_worker: int = 4,
@@ -197,7 +198,8 @@ def run_sharded(
     """:func:`run_batched` of ``seeds`` as Ray tasks on the connected cluster, merged.
 
     Args:
-        scenario, seeds, batch, record, record_stride, rewards: as for :func:`run_batched`.
+        scenario, seeds, batch, record, record_stride, rewards: as for :func:`run_batched`
+            (batch None: :func:`default_batch` of the recipe's controllers).
         recipe: how each worker builds the controllers.
         workers: tasks in flight at once (one CPU each).
         shards_per_worker: shards per worker (more shards: finer progress and smaller
@@ -215,6 +217,8 @@ def run_sharded(
     t0 = time.perf_counter()
     seeds = np.asarray(seeds, dtype=np.int64)
     n = int(seeds.shape[0])
+    if batch is None:
+        batch = default_batch(scenario, recipe.build(scenario))
     # every shard at least one full batch (as acas_marl.evaluation.workers does): a learned
     # policy's network then always runs on batch-row matrices, whose float32 rows do not
     # depend on the other rows, so the shards' episodes are the local run's to the last bit
@@ -259,6 +263,7 @@ def run_sharded(
                 time.perf_counter() - t0)
     res.extra["retried"] = sum(t - 1 for t in tries.values())
     res.extra["workers"] = int(workers)
+    res.extra["batch"] = int(batch)
     return res
 
 
@@ -268,7 +273,7 @@ def evaluate_on_ray(
     recipes: dict[str, ControllerRecipe],
     address: str,
     workers: int | None = None,
-    batch: int = 4096,
+    batch: int | None = None,
     record: int = 0,
     record_stride: int = 1,
     show_progress: bool = True,

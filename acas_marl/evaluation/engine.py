@@ -140,6 +140,22 @@ def all_controllers(
     return out
 
 
+#: Encounters stepped together by default where a network flies (its forward pass runs best
+#: on large batches) and where only scripted policies fly (the core's arrays of 2,048
+#: encounters stay in a core's L2 cache: ~13 % faster with two workers, docs/performance.md).
+#: Results do not depend on the batch size (tests/test_evaluation.py).
+BATCH_NETWORK = 4096
+BATCH_SCRIPTED = 2048
+
+
+def default_batch(scenario: Scenario, controllers: Mapping[int, Controller]) -> int:
+    """:data:`BATCH_NETWORK` if some aircraft's controller reads observations (a network, or
+    a scripted policy that says it does), else :data:`BATCH_SCRIPTED`."""
+    ctrl = all_controllers(scenario, controllers)
+    reads = any(getattr(c, "uses_obs", True) for c in ctrl.values())
+    return BATCH_NETWORK if reads else BATCH_SCRIPTED
+
+
 def baseline_controllers(scenario: Scenario) -> dict[int, Controller]:
     """The paper's baseline: every learning aircraft flies straight along its initial heading."""
     out: dict[int, Controller] = {}
@@ -195,7 +211,7 @@ def run_batched(
     scenario: Scenario,
     seeds: np.ndarray | Sequence[int],
     controllers: Mapping[int, Controller],
-    batch: int = 4096,
+    batch: int | None = None,
     record: int = 0,
     record_stride: int = 1,
     progress: Callable[[int], None] | None = None,
@@ -209,7 +225,8 @@ def run_batched(
         seeds: env reset seeds, one per episode.
         controllers: ``{aircraft index: controller}``; aircraft not named fly their scenario
             policy (a learning aircraft must be named).
-        batch: encounters stepped together (the core's size).
+        batch: encounters stepped together (the core's size); None:
+            :func:`default_batch`.
         record: record the per-step ``TRAJECTORY_FIELDS`` of the first ``record`` episodes.
         record_stride: record every ``record_stride``-th step (and each episode's last one).
         progress: called with the number of episodes that just finished.
@@ -225,6 +242,8 @@ def run_batched(
     Returns:
         The per-episode results, in the order of ``seeds``.
     """
+    if batch is None:
+        batch = default_batch(scenario, controllers)
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     if record_stride < 1:
@@ -242,7 +261,8 @@ def run_batched(
     K = shape[0]
     traj = np.full(shape, np.nan, dtype=np.float32) if K else None
     if n == 0:
-        return EpisodeResults(scenario, seeds, outcome, steps_out, acc, traj, record_stride)
+        return EpisodeResults(scenario, seeds, outcome, steps_out, acc, traj, record_stride,
+                              extra={"batch": batch})
     M = min(batch, n)
     observe = [i for i, c in ctrl.items() if getattr(c, "uses_obs", True)]
     core = Core(scenario, M, rewards=rewards, observe=observe)
@@ -334,7 +354,7 @@ def run_batched(
         n_live = int(np.count_nonzero(slot_ep >= 0))
     return EpisodeResults(
         scenario, seeds, outcome, steps_out, acc, traj, record_stride,
-        wall_s=time.perf_counter() - t0,
+        wall_s=time.perf_counter() - t0, extra={"batch": batch},
     )
 
 

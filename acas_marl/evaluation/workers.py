@@ -28,7 +28,13 @@ from typing import Any
 import numpy as np
 
 from acas_marl.evaluation.controllers import Controller
-from acas_marl.evaluation.engine import EpisodeResults, encounters, run_batched, trajectory_shape
+from acas_marl.evaluation.engine import (
+    EpisodeResults,
+    default_batch,
+    encounters,
+    run_batched,
+    trajectory_shape,
+)
 from acas_marl.sim.core import A_PATH, A_T_END
 from acas_marl.sim.scenario import Scenario
 
@@ -132,7 +138,7 @@ def run_parallel(
     seeds: np.ndarray | Sequence[int],
     controllers: Mapping[int, Controller],
     workers: int | None = None,
-    batch: int = 4096,
+    batch: int | None = None,
     record: int = 0,
     record_stride: int = 1,
     progress: Callable[[int], None] | None = None,
@@ -153,6 +159,8 @@ def run_parallel(
     w = default_workers() if workers is None else int(workers)
     if w < 1:
         raise ValueError(f"workers must be >= 1, got {w}")
+    if batch is None:
+        batch = default_batch(scenario, controllers)
     w = min(w, max(1, n // max(batch, 1)))  # each worker at least one full batch
     if w == 1 or not _can_fork():
         return run_batched(scenario, seeds, controllers, batch=batch, record=record,
@@ -196,7 +204,7 @@ def run_parallel(
     return EpisodeResults(
         scenario, seeds, np.array(out_outcome), np.array(out_steps), np.array(out_acc),
         None if out_traj is None else np.array(out_traj), record_stride,
-        wall_s=time.perf_counter() - t0,
+        wall_s=time.perf_counter() - t0, extra={"batch": batch},
     )
 
 
