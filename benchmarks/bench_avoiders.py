@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from acas_marl.evaluation.engine import (
+    BATCH_SCRIPTED,
     baseline_controllers,
     encounters,
     run_batched,
@@ -59,7 +60,7 @@ class Row:
 CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 
 
-def measure(scenario: str, episodes: int, batch: int, repeats: int,
+def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
             names: Sequence[str] = AVOIDERS, clock: str = "wall") -> list[Row]:
     """Rows of the table for one scenario: baseline first, then each avoider."""
     now = CLOCKS[clock]
@@ -87,7 +88,7 @@ def measure(scenario: str, episodes: int, batch: int, repeats: int,
     return rows
 
 
-def breakdown(scenario: str, episodes: int, batch: int,
+def breakdown(scenario: str, episodes: int, batch: int | None,
               names: Sequence[str] = AVOIDERS) -> str:
     """Where one run's CPU time goes (``time.thread_time``), per policy: the controllers'
     ``act`` (the avoider's kernel and its Python around it), ``Core.step``, and the rest (the
@@ -146,7 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", nargs="+", default=["paper", "random_encounters"])
     ap.add_argument("--episodes", type=int, default=10_000)
-    ap.add_argument("--batch", type=int, default=4096)
+    ap.add_argument("--batch", type=int, default=None,
+                    help="encounters at once (default: the engine's for scripted runs, "
+                         "acas_marl.evaluation.engine.BATCH_SCRIPTED)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="64 episodes, 1 repeat")
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
@@ -160,8 +163,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows: list[Row] = []
     for s in args.scenarios:
         rows += measure(s, args.episodes, args.batch, args.repeats, clock=args.clock)
+    batch = args.batch if args.batch is not None else f"{BATCH_SCRIPTED} (engine default)"
     print(f"bench_avoiders: {args.episodes} encounters x {args.repeats} repeats, batch "
-          f"{args.batch}, {args.clock} clock; {platform.processor() or platform.machine()}, "
+          f"{batch}, {args.clock} clock; {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores; "
           f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}; numpy {np.__version__}\n")
     print(table(rows))

@@ -642,10 +642,12 @@ def write_docs(path: Path, rows: list[Row], cfg: argparse.Namespace, command: st
         "  1,000-step episodes: it is the most SB3 can do here.",
         "- **(e)** what `acas-marl evaluate --policy pretrained --trajectories 0` computes, in",
         f"  process: the {cfg.eval_episodes:,} encounters drawn from their seeds",
-        "  (`acas_marl.sim.sampling`), the policy's and the baseline's runs on them",
-        "  (`acas_marl.evaluation.workers.run_parallel`, with one worker and with every core),",
-        "  both summaries and the comparison; encounter-steps of both runs over the wall time,",
-        "  against section (b)'s plain-numpy straight flight measured in the same rounds.",
+        "  (`acas_marl.sim.sampling`, by the workers), the policy's and the baseline's runs on",
+        "  them (`acas_marl.evaluation.workers.run_parallel`, with one worker and with every",
+        "  core; evaluate's default batches: 4,096 for the policy, 2,048 for the scripted",
+        "  baseline; no rewards), both summaries and the comparison; encounter-steps of both",
+        "  runs over the wall time, against section (b)'s plain-numpy straight flight",
+        "  (4,096 encounters, its fastest batch) measured in the same rounds.",
         "",
     ]
     learn = {
