@@ -134,12 +134,15 @@ def breakdown(scenario: str, episodes: int, batch: int | None,
 
 def table(rows: Sequence[Row]) -> str:
     out = ["| scenario | policy | encounters/s (median) | mean steps per encounter | "
-           "ratio to straight flight (median, spread) | >= 25 % |",
-           "|---|---|---:|---:|---:|---|"]
+           "ratio to straight flight (median, spread) | >= 25 % | "
+           "per encounter-step: ratio to straight flight |",
+           "|---|---|---:|---:|---:|---|---:|"]
+    base = {r.scenario: r.steps for r in rows if r.policy == "straight"}
     for r in rows:
         ok = "" if r.policy == "straight" else ("met" if r.ratio >= TARGET else "NOT met")
+        per_step = r.ratio * r.steps / base[r.scenario] if base.get(r.scenario) else float("nan")
         out.append(f"| {r.scenario} | {r.policy} | {r.enc_s:,.0f} | {r.steps:.0f} | "
-                   f"{r.ratio:.2f} ({r.lo:.2f}-{r.hi:.2f}) | {ok} |")
+                   f"{r.ratio:.2f} ({r.lo:.2f}-{r.hi:.2f}) | {ok} | {per_step:.2f} |")
     return "\n".join(out)
 
 
