@@ -80,10 +80,11 @@ def _evaluate(out: Path, *extra: str) -> dict[str, Any]:
 
 @pytest.mark.slow
 def test_ray_summary_is_the_local_one_on_20000_encounters(ray_local: Any, tmp_path: Path) -> None:
-    args = ("--policy", "baseline", "--episodes", "20000", "--seed", "4")
+    args = ("--policy", "baseline", "--episodes", "20000", "--seed", "4", "--batch", "4096")
     local = _evaluate(tmp_path / "local", *args)
     on_ray = _evaluate(tmp_path / "ray", *args, "--ray", "local", "--workers", "2")
-    # 4 shards: 8 (4 per worker) would hold less than one 4096 batch each
+    # 4 shards: 8 (4 per worker) would hold less than one 4096 batch each (the scripted
+    # runs' default batch, 2048, would give 8)
     assert on_ray["ray"]["shards"] == 4 and len(on_ray["ray"]["worker_pids"]) == 2
     assert on_ray["workers"] == 2
     assert local["policy"]["nmac"] > 100  # the baseline collides often: counts are compared
