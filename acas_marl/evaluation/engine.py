@@ -148,12 +148,20 @@ BATCH_NETWORK = 4096
 BATCH_SCRIPTED = 2048
 
 
+def reads_obs(controller: Controller) -> bool:
+    """Whether ``controller`` reads its observations: a network, or a scripted policy unless
+    its ``uses_obs`` is False."""
+    return bool(getattr(controller, "uses_obs", True))
+
+
+def _batch_for(ctrl: Mapping[int, Controller]) -> int:
+    return BATCH_NETWORK if any(reads_obs(c) for c in ctrl.values()) else BATCH_SCRIPTED
+
+
 def default_batch(scenario: Scenario, controllers: Mapping[int, Controller]) -> int:
     """:data:`BATCH_NETWORK` if some aircraft's controller reads observations (a network, or
     a scripted policy that says it does), else :data:`BATCH_SCRIPTED`."""
-    ctrl = all_controllers(scenario, controllers)
-    reads = any(getattr(c, "uses_obs", True) for c in ctrl.values())
-    return BATCH_NETWORK if reads else BATCH_SCRIPTED
+    return _batch_for(all_controllers(scenario, controllers))
 
 
 def baseline_controllers(scenario: Scenario) -> dict[int, Controller]:
@@ -242,9 +250,7 @@ def run_batched(
     Returns:
         The per-episode results, in the order of ``seeds``.
     """
-    if batch is None:
-        batch = default_batch(scenario, controllers)
-    if batch < 1:
+    if batch is not None and batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     if record_stride < 1:
         raise ValueError(f"record_stride must be >= 1, got {record_stride}")
@@ -252,6 +258,8 @@ def run_batched(
     seeds = np.asarray(seeds, dtype=np.int64)
     n = int(seeds.shape[0])
     ctrl = all_controllers(scenario, controllers)
+    if batch is None:  # from the controllers resolved once (scripted ones are built here)
+        batch = _batch_for(ctrl)
     N = len(scenario.aircraft)
     n_acc = A_T_END + 1 - A_PATH
     outcome = np.zeros((n, N), dtype=np.int8)
@@ -264,7 +272,7 @@ def run_batched(
         return EpisodeResults(scenario, seeds, outcome, steps_out, acc, traj, record_stride,
                               extra={"batch": batch})
     M = min(batch, n)
-    observe = [i for i, c in ctrl.items() if getattr(c, "uses_obs", True)]
+    observe = [i for i, c in ctrl.items() if reads_obs(c)]
     core = Core(scenario, M, rewards=rewards, observe=observe)
     slot_ep = np.full(M, -1, dtype=np.int64)
     # one policy_input view dict per aircraft (views stay valid: the core updates in place)

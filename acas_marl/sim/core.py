@@ -560,6 +560,7 @@ def step_kernel(
     euler = G[G_AC_EULER] > 0.5
     end_tests = G[G_AC_END] > 0.5
     tfirst = G[G_AC_TFIRST] > 0.5
+    rewards = G[G_REWARDS] > 0.5
     any_goal = False
     for i in range(N):
         if P[i, P_HAS_GOAL] > 0.5:
@@ -701,7 +702,7 @@ def step_kernel(
                     r_term = G[G_R_COL]
                 elif flags[e, i] == TIMEOUT:
                     r_term = G[G_R_TIMEOUT]
-            if G[G_REWARDS] < 0.5:
+            if not rewards:
                 r_term = math.nan
             O[e, i, O_R_TERM] = r_term
             O[e, i, O_REWARD] = O[e, i, O_D_T] * O[e, i, O_R_STEP] + r_term
@@ -829,7 +830,6 @@ class Core:
         self.P = packed.P
         self.G = packed.G
         E, N = n_encounters, len(scenario.aircraft)
-        self.rewards = bool(rewards)
         self.G[G_REWARDS] = 1.0 if rewards else 0.0
         if observe is not None:
             bad = [i for i in observe if not 0 <= int(i) < N]
