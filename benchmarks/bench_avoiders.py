@@ -4,6 +4,7 @@
     python benchmarks/bench_avoiders.py --scenarios head_on --episodes 10000 --repeats 3
     python benchmarks/bench_avoiders.py --quick               # tiny budgets: checks that it runs
     python benchmarks/bench_avoiders.py --clock cpu           # this thread's CPU time, not wall
+    python benchmarks/bench_avoiders.py --period 0.1          # avoiders deciding every 0.1 s
 
 Each repeat flies the same encounters (``eval_seeds(0, episodes)``, drawn once) with
 ``acas_marl.evaluation.run_batched`` (``--batch`` at once) for the baseline (every learning
@@ -14,7 +15,9 @@ cache). Target (issue 12): every avoider at least 25 % of the baseline's encount
 avoider's encounters last longer than the baseline's where the baseline collides (an NMAC ends
 an episode), so the ratio also counts that work. ``--clock cpu`` times with
 ``time.thread_time`` (the engine and its kernels run in this one thread): on a machine shared
-with other jobs it counts this run's own work, not the waits for a core.
+with other jobs it counts this run's own work, not the waits for a core. ``--period P`` flies
+the avoiders with a decision period of P seconds (``MVP(period=P)`` etc.; default: every step,
+as the CLI flies them).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from acas_marl.evaluation.controllers import Controller
 from acas_marl.evaluation.engine import (
     BATCH_SCRIPTED,
     baseline_controllers,
@@ -40,6 +44,8 @@ from acas_marl.evaluation.engine import (
 )
 from acas_marl.seeding import eval_seeds
 from acas_marl.sim.core import Core
+from acas_marl.sim.policies import policy_class
+from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import resolve_scenario
 
 AVOIDERS = ("mvp", "vo", "mdp")
@@ -60,15 +66,30 @@ class Row:
 CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 
 
+def avoiders(sc: Scenario, name: str, period: float | None) -> dict[int, Controller]:
+    """The avoider ``name`` on every learning aircraft, deciding every step (period None: the
+    CLI's ``scripted_controllers``) or every ``period`` seconds."""
+    if period is None:
+        return scripted_controllers(sc, name)
+    out: dict[int, Controller] = {}
+    for i, ac in enumerate(sc.aircraft):
+        if ac.control == "learn":
+            pol = policy_class(name)(period=period)  # type: ignore[call-arg]
+            pol.bind(ac, sc)
+            out[i] = pol
+    return out
+
+
 def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
-            names: Sequence[str] = AVOIDERS, clock: str = "wall") -> list[Row]:
+            names: Sequence[str] = AVOIDERS, clock: str = "wall",
+            period: float | None = None) -> list[Row]:
     """Rows of the table for one scenario: baseline first, then each avoider."""
     now = CLOCKS[clock]
     sc = resolve_scenario(scenario)
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
     ctrls = {"straight": baseline_controllers(sc)}
-    ctrls.update({n: scripted_controllers(sc, n) for n in names})
+    ctrls.update({n: avoiders(sc, n, period) for n in names})
     for c in ctrls.values():  # compile (or load from numba's cache), build MDP tables
         run_batched(sc, seeds[:64], c, batch=batch, initial_states=init[:64])
     rates: dict[str, list[float]] = {k: [] for k in ctrls}
@@ -89,7 +110,7 @@ def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
 
 
 def breakdown(scenario: str, episodes: int, batch: int | None,
-              names: Sequence[str] = AVOIDERS) -> str:
+              names: Sequence[str] = AVOIDERS, period: float | None = None) -> str:
     """Where one run's CPU time goes (``time.thread_time``), per policy: the controllers'
     ``act`` (the avoider's kernel and its Python around it), ``Core.step``, and the rest (the
     engine's loop), in s and in ns per encounter-step."""
@@ -97,7 +118,7 @@ def breakdown(scenario: str, episodes: int, batch: int | None,
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
     ctrls = {"straight": baseline_controllers(sc)}
-    ctrls.update({n: scripted_controllers(sc, n) for n in names})
+    ctrls.update({n: avoiders(sc, n, period) for n in names})
     spent = {"act": 0.0, "step": 0.0}
 
     def timed(f: Callable[..., Any], key: str) -> Callable[..., Any]:
@@ -157,6 +178,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="64 episodes, 1 repeat")
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
                     help="wall time, or this thread's CPU time (a shared machine)")
+    ap.add_argument("--period", type=float, default=None,
+                    help="the avoiders' decision period (s; default: every step)")
     ap.add_argument("--breakdown", action="store_true",
                     help="one more run per policy: CPU time in act, Core.step and the rest")
     args = ap.parse_args(argv)
@@ -165,16 +188,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     load0 = os.getloadavg()[0]
     rows: list[Row] = []
     for s in args.scenarios:
-        rows += measure(s, args.episodes, args.batch, args.repeats, clock=args.clock)
+        rows += measure(s, args.episodes, args.batch, args.repeats, clock=args.clock,
+                        period=args.period)
     batch = args.batch if args.batch is not None else f"{BATCH_SCRIPTED} (engine default)"
+    period = "every step" if args.period is None else f"every {args.period:g} s"
     print(f"bench_avoiders: {args.episodes} encounters x {args.repeats} repeats, batch "
-          f"{batch}, {args.clock} clock; {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores; "
+          f"{batch}, {args.clock} clock, avoiders deciding {period}; "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
           f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}; numpy {np.__version__}\n")
     print(table(rows))
     if args.breakdown:
         for s in args.scenarios:
-            print("\n" + breakdown(s, args.episodes, args.batch))
+            print("\n" + breakdown(s, args.episodes, args.batch, period=args.period))
     bad = [r for r in rows if r.policy != "straight" and r.ratio < TARGET]
     return 1 if bad and not args.quick else 0
 

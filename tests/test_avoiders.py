@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hand_encounters import ENCOUNTERS, HEAD_ON
+from hand_encounters import encounter as _encounter
 
 from acas_marl.cli import main as cli_main
 from acas_marl.errors import ScenarioError
@@ -31,7 +33,6 @@ from acas_marl.sim.avoiders.mvp import MVP, detect, resolution
 from acas_marl.sim.avoiders.vo import VO, miss, vo_target
 from acas_marl.sim.core import ACTIVE, GOAL, TIMEOUT, Core
 from acas_marl.sim.policies import policy_class
-from acas_marl.sim.scenario import AircraftSpec, Goal, Scenario, StartState, paper
 from acas_marl.sim.scenario_io import load_scenario_text, resolve_scenario
 
 AVOIDERS = ("mvp", "vo", "mdp")
@@ -44,28 +45,6 @@ def _cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     mp.setenv(CACHE_ENV, str(tmp_path_factory.mktemp("acas_cache")))
     yield
     mp.undo()
-
-
-def _encounter(name: str, intruder: AircraftSpec, cooperative: bool = False) -> Scenario:
-    """A hand-built encounter: the paper's ownship flying East on a collision course."""
-    own = AircraftSpec(name="ownship", control="learn",
-                       start=StartState(x=9.6, y=100.0, psi=0.0),
-                       goal=Goal(x=291.2, y=100.0, radius=28.8))
-    if cooperative:
-        intruder = dataclasses.replace(intruder, control="learn")
-    return dataclasses.replace(paper(), name=name, aircraft=(own, intruder))
-
-
-HEAD_ON = AircraftSpec(name="traffic_0", control="straight",
-                       start=StartState(x=310.4, y=100.0, psi=180.0),
-                       goal=Goal(x=9.6, y=100.0, radius=28.8))
-# crosses the ownship's track from the right, at right angles, where the ownship is then
-CROSSING = AircraftSpec(name="traffic_0", control="straight",
-                        start=StartState(x=9.6 + 40.0 * 2.25, y=10.0, psi=90.0),
-                        goal=Goal(x=99.6, y=190.0, radius=28.8))
-OVERTAKING = AircraftSpec(name="traffic_0", control="straight", speed=20.0,
-                          start=StartState(x=70.0, y=100.0, psi=0.0))
-ENCOUNTERS = {"head_on": HEAD_ON, "crossing": CROSSING, "overtaking": OVERTAKING}
 
 
 @pytest.mark.parametrize(

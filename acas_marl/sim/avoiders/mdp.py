@@ -1,6 +1,7 @@
 """The ``mdp`` avoider: an ACAS Xu / HorizontalCAS-style logic flown from a solved cost table.
 
-Each step, for every other active aircraft j within the table's range, the logic computes the
+At each decision (every step, or every ``period``: :mod:`acas_marl.sim.avoiders.common`), for
+every other active aircraft j within the table's range, the logic computes the
 relative state (range, bearing and heading of j in this aircraft's frame) and interpolates the
 table of that pair of aircraft (:mod:`acas_marl.sim.avoiders.mdp_table`: same speeds, limits
 and NMAC radius) to get C_j(s, a), the expected cost after each advisory a. Several intruders
@@ -11,10 +12,11 @@ strong right). With no intruder in range the advisory is COC.
 
 Under COC the aircraft flies to its goal (the heading loop of
 :class:`acas_marl.sim.policies.FlyToGoal`); under an advisory it turns at the advisory's
-fraction of ``a_lat_max``. The previous advisory is the only memory: it is kept per encounter
-slot (the ``slot`` field of :meth:`acas_marl.sim.core.Core.policy_input`) and starts at COC
-where ``t`` is 0, so the logic is a deterministic function of the table, the state and the
-previous advisory, and gives the same episodes one encounter at a time as in a batch.
+fraction of ``a_lat_max``; the advisory holds until the next decision. The previous advisory
+is the only memory: it is kept per encounter slot (the ``slot`` field of
+:meth:`acas_marl.sim.core.Core.policy_input`) and starts at COC where ``t`` is 0, so the
+logic is a deterministic function of the table, the state and the previous advisory, and
+gives the same episodes one encounter at a time as in a batch.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from acas_marl.sim.avoiders.common import Avoider, heading_action
+from acas_marl.sim.avoiders.common import Avoider, grown, heading_action
 from acas_marl.sim.avoiders.mdp_table import COC, MDPParams, MDPTable, get_table, interp_max
 from acas_marl.sim.core import ACTIVE
 from acas_marl.sim.scenario import AircraftSpec, Scenario
@@ -55,19 +57,36 @@ def mdp_kernel(
     r_grid: np.ndarray,
     k_switch: np.ndarray,
     fractions: np.ndarray,
+    due: np.ndarray,
     prev: np.ndarray,
     out: np.ndarray,
     advisory: np.ndarray,
 ) -> None:
-    """Advisories and actions of aircraft ``own`` in every row; ``prev[slot]`` is updated."""
+    """Advisories and actions of aircraft ``own`` in every row; ``prev[slot]`` is updated.
+
+    Rows with ``due[b]`` decide (:func:`acas_marl.sim.avoiders.common.decisions`); in the
+    others the slot's advisory holds. A row whose aircraft is not flying gets action 0 and
+    advisory COC."""
     B, N = tx.shape
     n_a = k_switch.shape[0]
     worst = np.empty(n_a)
     r_max = r_grid[r_grid.shape[0] - 1]
     for b in range(B):
+        if tstatus[b, own] != ACTIVE:
+            out[b] = 0.0
+            advisory[b] = COC
+            continue
         s = slot[b]
-        p = COC if t[b] == 0.0 else prev[s]
         psi = math.radians(psi_deg[b])
+        if not due[b]:  # between decisions: the advisory holds
+            best = prev[s]
+            advisory[b] = best
+            if best == COC:
+                out[b] = heading_action(psi, math.radians(phi_deg[b]), v, a_max, tau)
+            else:
+                out[b] = fractions[best]
+            continue
+        p = COC if t[b] == 0.0 else prev[s]
         c = math.cos(psi)
         sn = math.sin(psi)
         for a in range(n_a):
@@ -133,6 +152,7 @@ class MDP(Avoider):
             raise ``FileNotFoundError`` instead.
         progress: called with (sweep, residual) while a table is solved.
         tau: time constant of the heading loop under COC (s).
+        period: decision period (s; :class:`acas_marl.sim.avoiders.common.Avoider`).
 
     After :meth:`bind`, ``tables`` holds the :class:`MDPTable` of each kind of intruder.
     """
@@ -149,8 +169,9 @@ class MDP(Avoider):
         build: bool = True,
         progress: Callable[[int, float], None] | None = None,
         tau: float = 0.1,
+        period: float | None = None,
     ) -> None:
-        super().__init__(tau)
+        super().__init__(tau, period)
         self.overrides = dict(params or {})
         fixed = {"v_own", "v_int", "a_max_own", "a_max_int", "r_nmac"} & set(self.overrides)
         if fixed:
@@ -194,20 +215,21 @@ class MDP(Avoider):
         assert self.aircraft is not None, "MDP.act called before bind()"
         x, y, psi, phi = self.own(info)
         tx, ty, tpsi, tst = self.traffic(info)
-        t = np.ascontiguousarray(info["t"], dtype=np.float64)
-        slot = np.asarray(info["slot"], dtype=np.int64) if "slot" in info else np.arange(len(x))
-        need = int(slot.max()) + 1 if slot.size else 0
-        if need > self._prev.size:
-            grown = np.zeros(need, dtype=np.int64)
-            grown[: self._prev.size] = self._prev
-            self._prev = grown
+        t = self.clock(info)
         B = x.shape[0]
+        slot = self.slots(info, B)
+        due = self.due(info, slot)
         out = np.empty(B)
         adv = np.empty(B, dtype=np.int64)
         mdp_kernel(x, y, psi, phi, t, slot, tx, ty, tpsi, tst, self.index,
                    self.aircraft.speed_fixed, self.aircraft.a_lat_max, self.tau_eff, self._C,
-                   self.table_of, self._r_grid, self._k, self._fractions, self._prev, out, adv)
+                   self.table_of, self._r_grid, self._k, self._fractions, due,
+                   self._prev, out, adv)
         return out, adv
+
+    def grow(self, n: int) -> None:
+        super().grow(n)
+        self._prev = grown(self._prev, n, COC)
 
     def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
         return self.advise(info)[0]

@@ -22,9 +22,13 @@ safety: the free flight air traffic management concept"), rewritten for this 2D 
    The aircraft turns towards it at most at ``a_lat_max`` (the heading loop of
    :mod:`acas_marl.sim.avoiders.common`).
 4. **Resuming**: BlueSky keeps a resolved pair "active" until it is past its CPA. Here the
-   same is decided from the state alone, so the policy has no memory: with no conflict on
-   the current velocity the aircraft holds its heading while the velocity towards its goal
-   would be in conflict, and flies to the goal once it is not.
+   same is decided from the state alone: with no conflict on the current velocity the
+   aircraft holds its heading while the velocity towards its goal would be in conflict, and
+   flies to the goal once it is not.
+5. **Decision period**: BlueSky runs detection and resolution every ``asas_dt`` (1 s) and the
+   autopilot follows the resolved heading in between; here the decision (a target heading, or
+   "fly to the goal") is made every step, or every ``period`` and held in between
+   (:mod:`acas_marl.sim.avoiders.common`).
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from collections.abc import Mapping
 import numpy as np
 from numba import njit
 
-from acas_marl.sim.avoiders.common import Avoider, heading_action
+from acas_marl.sim.avoiders.common import Avoider, grown, heading_action
 from acas_marl.sim.core import ACTIVE
 from acas_marl.sim.scenario import AircraftSpec, Scenario
 
@@ -100,15 +104,30 @@ def mvp_kernel(
     resofach: float,
     head_on: float,
     t_la: float,
+    due: np.ndarray,
+    slot: np.ndarray,
+    held: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """Actions of aircraft ``own`` in every row: MVP in conflict, hold while the goal heading
-    would conflict, fly to the goal otherwise. ``r_pz[j]``: protected radius against j."""
+    would conflict, fly to the goal otherwise. ``r_pz[j]``: protected radius against j.
+
+    Rows with ``due[b]`` decide (:func:`acas_marl.sim.avoiders.common.decisions`) and store
+    the target heading in ``held[slot[b]]`` (rad; NaN: fly to the goal); the others fly the
+    held one. A row whose aircraft is not flying gets action 0."""
     B, N = tx.shape
     v = speeds[own]
     for b in range(B):
+        if tstatus[b, own] != ACTIVE:
+            out[b] = 0.0
+            continue
         psi = math.radians(psi_deg[b])
         phi = math.radians(phi_deg[b])
+        s = slot[b]
+        if not due[b]:  # between decisions: the held one
+            h = held[s]
+            out[b] = heading_action(psi, phi if h != h else h, v, a_max, tau)
+            continue
         vx = v * math.cos(psi)
         vy = v * math.sin(psi)
         gx = v * math.cos(phi)
@@ -134,10 +153,13 @@ def mvp_kernel(
                 goal_conflict = detect(rx, ry, wx - gx, wy - gy, r_pz[j], t_la)
         if conflict:
             target = math.atan2(vy + dvy, vx + dvx)
+            held[s] = target
         elif goal_conflict:
             target = psi
+            held[s] = target
         else:
             target = phi
+            held[s] = math.nan
         out[b] = heading_action(psi, target, v, a_max, tau)
 
 
@@ -153,10 +175,11 @@ class MVP(Avoider):
         head_on: a miss distance below ``head_on`` x ``r_pz`` is treated as head-on
             (BlueSky: 10 m for its 5 NM zone, about 0.1 %).
         tau: time constant of the heading loop (s).
+        period: decision period (s; :class:`acas_marl.sim.avoiders.common.Avoider`).
     """
 
-    #: Each row's action depends on that row alone (no memory): the engine's last batch is
-    #: passed whole, not copied (a finished row costs the kernel two sines and cosines).
+    #: Each row's action depends on that row and its slot's held decision alone: the
+    #: engine's last batch is passed whole, not copied (a finished row costs nothing).
     whole_batch = True
 
     def __init__(
@@ -166,8 +189,9 @@ class MVP(Avoider):
         resofach: float = 1.05,
         head_on: float = 1e-3,
         tau: float = 0.1,
+        period: float | None = None,
     ) -> None:
-        super().__init__(tau)
+        super().__init__(tau, period)
         if r_pz is not None and not r_pz > 0:
             raise ValueError(f"MVP: r_pz must be positive, got {r_pz}")
         if not t_lookahead > 0:
@@ -185,13 +209,21 @@ class MVP(Avoider):
         super().bind(aircraft, scenario)
         r = self.d_safe if self.r_pz is None else self.r_pz
         self.r_pz_of = np.full(len(scenario.aircraft), float(r))
+        self._held = np.zeros(0)
+
+    def grow(self, n: int) -> None:
+        super().grow(n)
+        self._held = grown(self._held, n, math.nan)
 
     def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
         assert self.aircraft is not None, "MVP.act called before bind()"
         x, y, psi, phi = self.own(info)
         tx, ty, tpsi, tst = self.traffic(info)
-        out = np.empty(x.shape[0])
+        B = x.shape[0]
+        slot = self.slots(info, B)
+        due = self.due(info, slot)
+        out = np.empty(B)
         mvp_kernel(x, y, psi, phi, tx, ty, tpsi, tst, self.speeds, self.index,
                    self.aircraft.a_lat_max, self.tau_eff, self.r_pz_of, self.resofach,
-                   self.head_on, self.t_lookahead, out)
+                   self.head_on, self.t_lookahead, due, slot, self._held, out)
         return out

@@ -1,4 +1,5 @@
-"""Velocity obstacle (VO): each step, the free heading nearest the goal bearing.
+"""Velocity obstacle (VO): each step (or each decision period), the free heading nearest the goal
+bearing.
 
 At speed V the aircraft's possible velocities are V u(theta), u(theta) = (cos theta, sin
 theta). Against another aircraft j at relative position r (its position minus ours) with
@@ -18,7 +19,9 @@ aircraft's protected zone its radius shrinks to 0.999 times the separation (no h
 leave the zone at once; a free one then does not come closer within T). Where nothing is
 free (surrounded), the target is the heading with the largest smallest miss, tried also on a
 5-degree grid. The aircraft turns towards the target at most
-at ``a_lat_max`` (the heading loop of :mod:`acas_marl.sim.avoiders.common`).
+at ``a_lat_max`` (the heading loop of :mod:`acas_marl.sim.avoiders.common`). With a decision
+``period`` (:mod:`acas_marl.sim.avoiders.common`) the target is held in between; a goal
+bearing found free is held as "fly to the goal".
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from collections.abc import Mapping
 import numpy as np
 from numba import njit
 
-from acas_marl.sim.avoiders.common import Avoider, heading_action
+from acas_marl.sim.avoiders.common import Avoider, grown, heading_action
 from acas_marl.sim.core import ACTIVE
 from acas_marl.sim.scenario import AircraftSpec, Scenario
 
@@ -173,7 +176,8 @@ def vo_targets(
 ) -> None:
     """The target heading (rad) of every row ``b`` and whether it is free, against its
     ``n_of[b]`` intruders, stored at ``b * stride, b * stride + 1, ...`` of ``rx`` ... ``rad``
-    (``cx``, ``cy``, ``cost``: work arrays of 6 per intruder, + 2).
+    (``cx``, ``cy``, ``cost``: work arrays of 6 per intruder, + 2). A row with ``n_of[b]``
+    below 0 is skipped (its ``target`` and ``free`` are left as they are).
 
     One function for all rows: a function taking the arrays per row would, in numba,
     increment and decrement their reference counts on every call, which cost more than the
@@ -185,6 +189,8 @@ def vo_targets(
     """
     for b in range(psi.shape[0]):
         n = n_of[b]
+        if n < 0:
+            continue
         o = b * stride
         p = phi[b]
         if n == 0:
@@ -319,9 +325,17 @@ def vo_kernel(
     memo_deg: np.ndarray,
     memo_cos: np.ndarray,
     memo_sin: np.ndarray,
+    due: np.ndarray,
+    held: np.ndarray,
+    held_free: np.ndarray,
 ) -> None:
     """Actions of aircraft ``own`` in every row, with the target headings (rad) and whether
     each is free. ``radius[j]``: protected radius against aircraft j.
+
+    Rows with ``due[b]`` choose a target (:func:`acas_marl.sim.avoiders.common.decisions`)
+    and store it per slot, ``held[s]`` (rad; NaN: the goal bearing) and ``held_free[s]``
+    (whether it was free); the others fly the held one. A row whose aircraft is not flying
+    gets action 0 (its target: the goal bearing).
 
     ``memo_deg``, ``memo_cos``, ``memo_sin`` (S, N): the cosine and sine of the heading
     ``memo_deg[s, j]`` (deg) last seen for aircraft j in slot ``s = slot[b]``; reused where the
@@ -344,6 +358,19 @@ def vo_kernel(
         memo = 0 <= sb < S
         psi[b] = math.radians(psi_deg[b])
         phi[b] = math.radians(phi_deg[b])
+        if tstatus[b, own] != ACTIVE:
+            n_of[b] = -1
+            target[b] = phi[b]
+            free[b] = True
+            out[b] = 0.0
+            continue
+        if not due[b]:  # between decisions: the held target
+            n_of[b] = -1
+            h = held[sb]
+            target[b] = phi[b] if h != h else h
+            free[b] = held_free[sb]
+            out[b] = heading_action(psi[b], target[b], v, a_max, tau)
+            continue
         n = b * N
         for j in range(N):
             if j == own or tstatus[b, j] != ACTIVE:
@@ -373,11 +400,15 @@ def vo_kernel(
             rad[n] = min(radius[j], _INSIDE * d)
             n += 1
         n_of[b] = n - b * N
-    k = 6 * N + 2
-    vo_targets(psi, phi, v, rx, ry, vjx, vjy, rad, n_of, N, t_la, np.empty(k), np.empty(k),
-               np.empty(k), target, free)
+    w = 6 * N + 2
+    vo_targets(psi, phi, v, rx, ry, vjx, vjy, rad, n_of, N, t_la, np.empty(w), np.empty(w),
+               np.empty(w), target, free)
     for b in range(B):
-        out[b] = heading_action(psi[b], target[b], v, a_max, tau)
+        if n_of[b] >= 0:  # decided now: remember it
+            sb = slot[b]
+            held[sb] = math.nan if target[b] == phi[b] else target[b]
+            held_free[sb] = free[b]
+            out[b] = heading_action(psi[b], target[b], v, a_max, tau)
 
 
 def _empty_memo(rows: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -393,16 +424,18 @@ class VO(Avoider):
             (``d_safe_factor`` x its ``r_collision``; 38.4 m in the paper).
         t_lookahead: look-ahead T of the truncated collision cones (s).
         tau: time constant of the heading loop (s).
+        period: decision period (s; :class:`acas_marl.sim.avoiders.common.Avoider`).
     """
 
-    #: Each row's action depends on that row alone, and a finished row (no aircraft flying)
-    #: costs the kernel almost nothing: the engine's last batch is passed whole, not copied.
+    #: Each row's action depends on that row and its slot's held target alone, and a finished
+    #: row costs the kernel almost nothing: the engine's last batch is passed whole, not copied.
     whole_batch = True
 
     def __init__(
-        self, radius: float | None = None, t_lookahead: float = 3.0, tau: float = 0.1
+        self, radius: float | None = None, t_lookahead: float = 3.0, tau: float = 0.1,
+        period: float | None = None,
     ) -> None:
-        super().__init__(tau)
+        super().__init__(tau, period)
         if radius is not None and not radius > 0:
             raise ValueError(f"VO: radius must be positive, got {radius}")
         if not t_lookahead > 0:
@@ -415,28 +448,32 @@ class VO(Avoider):
         r = self.d_safe if self.radius is None else self.radius
         self.radius_of = np.full(len(scenario.aircraft), float(r))
         self._memo = _empty_memo(0, len(scenario.aircraft))
+        self._held = np.zeros(0)
+        self._held_free = np.zeros(0, dtype=np.bool_)
+
+    def grow(self, n: int) -> None:
+        super().grow(n)
+        self._held = grown(self._held, n, math.nan)
+        self._held_free = grown(self._held_free, n, True)
 
     def targets(self, info: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray,
                                                                np.ndarray]:
         """Actions (B,), target headings (rad, (B,)) and whether each target is free (B,)."""
         assert self.aircraft is not None, "VO.act called before bind()"
-        # float64 views as they come (numba reads strided arrays): no copies per step
-        x, y, psi, phi = (np.asarray(info[k], dtype=np.float64)
-                          for k in ("x", "y", "psi", "phi_goal"))
+        x, y, psi, phi = self.own(info)
         tx, ty, tpsi, tst = self.traffic(info)
         B = x.shape[0]
         out = np.empty(B)
         target = np.empty(B)
         free = np.empty(B, dtype=np.bool_)
-        if "slot" in info:
-            slot = np.ascontiguousarray(info["slot"], dtype=np.int64)
-        else:
-            slot = np.arange(B, dtype=np.int64)
+        slot = self.slots(info, B)
+        due = self.due(info, slot)
         if self._memo[0].shape[0] < B:  # sized by the largest batch seen
             self._memo = _empty_memo(B, tx.shape[1])
         vo_kernel(x, y, psi, phi, tx, ty, tpsi, tst, self.speeds, self.index,
                   self.aircraft.a_lat_max, self.tau_eff, self.radius_of, self.t_lookahead,
-                  out, target, free, slot, *self._memo)
+                  out, target, free, slot, *self._memo, due, self._held,
+                  self._held_free)
         return out, target, free
 
     def act(self, obs: np.ndarray, info: Mapping[str, np.ndarray]) -> np.ndarray:
