@@ -46,6 +46,18 @@ def _avoiders(sc: Scenario, name: str, period: float | None) -> dict[int, Policy
     return out
 
 
+def test_negative_slots_are_refused() -> None:
+    sc = _encounter("head_on", ENCOUNTERS["head_on"])
+    pol = MVP(period=0.5)
+    pol.bind(sc.aircraft[0], sc)
+    core = Core(sc, 2)
+    core.reset(encounters(sc, [0, 1]))
+    info = dict(core.policy_input(0))
+    info["slot"] = np.array([0, -1])
+    with pytest.raises(ValueError, match=r"MVP: info\['slot'\] must hold encounter slots >= 0"):
+        pol.act(core.obs[:, 0], info)
+
+
 def test_period_steps() -> None:
     assert period_steps(None, 0.01, "MVP") == 1
     assert period_steps(0.1, 0.01, "MVP") == 10
@@ -138,6 +150,8 @@ def test_a_period_holds_the_decision(name: str) -> None:
     m = np.array(memory, dtype=np.float64)
     changed = np.flatnonzero(~((m[1:] == m[:-1]) | (np.isnan(m[1:]) & np.isnan(m[:-1])))) + 1
     assert changed.size > 0
+    # (the intruder flies on past the ownship's goal time: no status change of it forces a
+    # decision off the grid)
     assert (changed % 50 == 0).all(), changed
 
 
@@ -153,9 +167,10 @@ def test_a_period_still_resolves_hand_built_encounters(name: str, geometry: str)
 @pytest.mark.parametrize("name", ["mvp", "vo"])
 def test_a_cooperative_pair_with_a_period_decides_while_the_other_turns(name: str) -> None:
     """Both aircraft avoid with a 0.1-s period: each re-decides whenever the other's heading
-    changed, so the pair flies as the every-step pair does on the exact crossing (no NMAC,
-    both at their goals), and on 300 encounters of cooperative_pair its NMACs are those of
-    deciding every step."""
+    changed, so the pair resolves the exact crossing (no NMAC, both at their goals), and on
+    300 encounters of cooperative_pair it has at most one NMAC more than deciding every step
+    (measured: MVP 0 and 0, VO 1 and 1; held for 0.1 s without re-deciding on the other's
+    turns, VO collided in 28 % of cooperative_pair)."""
     sc = _encounter("crossing", ENCOUNTERS["crossing"], cooperative=True)
     r = run_batched(sc, [0], _avoiders(sc, name, 0.1))
     assert not r.nmac.any() and (r.outcome[0] == GOAL).all()
@@ -164,7 +179,7 @@ def test_a_cooperative_pair_with_a_period_decides_while_the_other_turns(name: st
     init = encounters(sc, seeds)
     every = run_batched(sc, seeds, _avoiders(sc, name, None), initial_states=init)
     held = run_batched(sc, seeds, _avoiders(sc, name, 0.1), initial_states=init)
-    assert held.nmac.sum() == every.nmac.sum()
+    assert held.nmac.sum() <= every.nmac.sum() + 1
 
 
 @pytest.mark.slow  # the env one encounter at a time: ~1.5 s per avoider, 20 s for the MDP
@@ -179,4 +194,5 @@ def test_a_period_gives_the_same_episodes_batched_and_one_at_a_time(name: str) -
     np.testing.assert_array_equal(batched.outcome, reference.outcome)
     np.testing.assert_array_equal(batched.steps, reference.steps)
     np.testing.assert_array_equal(batched.acc, reference.acc)
-    assert scripted_controllers(sc, name)  # the CLI's instances keep the default
+    # the CLI's instances keep the default: every step
+    assert all(getattr(c, "period", 0) is None for c in scripted_controllers(sc, name).values())

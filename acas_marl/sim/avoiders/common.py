@@ -2,18 +2,19 @@
 when they decide.
 
 **Decisions.** By default an avoider decides every step (a target heading, or "fly to the
-goal"; the MDP logic an advisory). With a *decision period* (``period``, a whole number of
-steps) it decides once per period and holds the decision in between, as the operational logics
-do: BlueSky runs conflict detection and resolution every ``asas_dt`` (1 s by default) and its
-autopilot follows the resolution in between; ACAS Xu advises at 1 Hz. Each logic plans on the
-assumption that the other aircraft keep their velocities, so a held decision is dropped, and a
-new one made at once, the step any other aircraft's heading or status differs from what it was
-at the decision: against straight traffic the period holds, against an aircraft that avoids
-too (a cooperative pair) the logic decides every step while the other turns. The decision
-times are those of each encounter's own clock (steps 0, k, 2k, ... with ``k`` = period / dt,
-unless an intruder changed), so an encounter flies the same alone as in a batch; the memory is
-kept per encounter slot (the ``slot`` field of :meth:`acas_marl.sim.core.Core.policy_input`).
-docs/baselines.md ("Decision period") measures what a period changes.
+goal"; the MDP logic an advisory). With a *decision period* (``period`` seconds, a whole number
+of the scenario's steps ``dt``) it decides once per period and holds the decision in between,
+as the operational logics do: BlueSky runs conflict detection and resolution every ``asas_dt``
+(1 s by default) and its autopilot follows the resolution in between; ACAS Xu advises at 1 Hz.
+Each logic plans on the assumption that the other aircraft keep their velocities, so a held
+decision is dropped, and a new one made at once, the step any other aircraft's heading or
+status differs from what it was at the decision: against straight traffic the period holds,
+against an aircraft that avoids too (a cooperative pair) the logic decides every step while the
+other turns. The decision times are those of each encounter's own clock (steps 0, k, 2k, ...
+with ``k`` = period / dt, unless an intruder changed), so an encounter flies the same alone as
+in a batch; the memory is kept per encounter slot (the ``slot`` field of
+:meth:`acas_marl.sim.core.Core.policy_input`). docs/baselines.md ("Decision period") measures
+what a period changes.
 
 **Heading loop.** The aircraft turns towards its target every step through the same heading
 loop as :class:`acas_marl.sim.policies.FlyToGoal`, ``a_lat = V (target - psi) / tau``,
@@ -89,11 +90,21 @@ def decisions(
     seen: np.ndarray,
     due: np.ndarray,
 ) -> None:
-    """Which rows decide now (module docstring): ``due[b]`` for each row ``b`` whose aircraft
-    ``own`` flies and whose episode is at step 0, at or past its slot's next decision step
-    ``nxt[s]``, or has another aircraft whose heading (deg) or status differs from
-    ``seen[s]``, its record at the slot's last decision. For those rows ``nxt[s]`` moves to
-    ``k`` steps on and ``seen[s]`` is renewed. ``t``: each row's time, ``inv_dt`` = 1 / dt."""
+    """Which rows decide now (module docstring); the slots' memory is updated for them.
+
+    Args:
+        t: each row's time (s), shape (B,); ``inv_dt``: 1 / dt; ``k``: the period in steps.
+        slot: each row's encounter slot, shape (B,), indices of ``nxt`` and ``seen``.
+        own: the deciding aircraft's index.
+        tpsi_deg, tstatus: every aircraft's heading (deg) and status, shape (B, N).
+        nxt: each slot's next decision step, shape (S,).
+        seen: each slot's record of the other aircraft's headings at its last decision
+            (:data:`GONE` for one not flying), shape (S, N).
+        due: written: whether each row decides, shape (B,): its aircraft flies and its episode
+            is at step 0, at or past ``nxt[s]``, or another aircraft's heading or status
+            differs from ``seen[s]``. For those rows ``nxt[s]`` moves ``k`` steps on and
+            ``seen[s]`` is renewed.
+    """
     B, N = tstatus.shape
     for b in range(B):
         if tstatus[b, own] != ACTIVE:
@@ -138,6 +149,10 @@ class Avoider(FlyToGoal):
     ``a_lat_max`` and ``r_collision`` of every aircraft (arrays of shape (N,)), ``d_safe``
     (the scenario's D_safe for this aircraft, m), ``tau_eff`` (``max(tau, dt)``) and
     ``period_steps`` (the decision period in steps).
+
+    Raises:
+        ValueError: a ``period`` that is not a positive number (at construction), or not a
+            whole number of the scenario's ``dt`` (at :meth:`bind`).
     """
 
     def __init__(self, tau: float = 0.1, period: float | None = None) -> None:
@@ -165,9 +180,16 @@ class Avoider(FlyToGoal):
 
     def slots(self, info: Mapping[str, np.ndarray], n: int) -> np.ndarray:
         """Each row's encounter slot (``info["slot"]``, else the row numbers), with the memory
-        of the slots (:meth:`grow`) grown to hold them."""
+        of the slots (:meth:`grow`) grown to hold them.
+
+        Raises:
+            ValueError: a negative slot.
+        """
         if "slot" in info:
             slot = np.ascontiguousarray(info["slot"], dtype=np.int64)
+            if slot.size and int(slot.min()) < 0:
+                raise ValueError(f"{type(self).__name__}: info['slot'] must hold encounter "
+                                 f"slots >= 0, found {int(slot.min())}")
         else:
             slot = np.arange(n, dtype=np.int64)
         need = int(slot.max()) + 1 if slot.size else 0
@@ -182,7 +204,10 @@ class Avoider(FlyToGoal):
         self._seen = grown(self._seen, n, GONE)
 
     def due(self, info: Mapping[str, np.ndarray], slot: np.ndarray) -> np.ndarray:
-        """Which rows decide now (:func:`decisions`), shape (B,); the memory is updated."""
+        """Which rows decide now (:func:`decisions`), shape (B,); the memory is updated. Every
+        row where the period is one step (the kernels skip the rows not flying)."""
+        if self.period_steps == 1:
+            return np.ones(slot.shape[0], dtype=np.bool_)
         due = np.empty(slot.shape[0], dtype=np.bool_)
         decisions(self.clock(info), 1.0 / self.dt, self.period_steps, slot, self.index,
                   np.asarray(info["traffic_psi"], dtype=np.float64),

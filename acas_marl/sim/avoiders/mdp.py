@@ -184,6 +184,7 @@ class MDP(Avoider):
 
     def bind(self, aircraft: AircraftSpec, scenario: Scenario) -> None:
         super().bind(aircraft, scenario)
+        self._prev = np.zeros(0, dtype=np.int64)
         keys: dict[str, int] = {}
         tables: list[MDPTable] = []
         table_of = np.zeros(len(scenario.aircraft), dtype=np.int64)

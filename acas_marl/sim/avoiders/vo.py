@@ -340,7 +340,8 @@ def vo_kernel(
     ``memo_deg``, ``memo_cos``, ``memo_sin`` (S, N): the cosine and sine of the heading
     ``memo_deg[s, j]`` (deg) last seen for aircraft j in slot ``s = slot[b]``; reused where the
     heading is the same number (a straight intruder's), computed and stored otherwise (rows
-    whose slot is outside [0, S) are computed only): the same values as computing each.
+    whose slot is beyond the memo's S rows are computed only): the same values as computing
+    each.
     """
     B, N = tx.shape
     v = speeds[own]
