@@ -321,12 +321,24 @@ def apply_policy_settings(scenario: Scenario, policy: PolicyRecord) -> tuple[Sce
     own = policy.scenario
     if own is None:
         return scenario, None
+    return flown_as(scenario, own, f"policy {policy.name!r}", str(policy.scenario_source))
+
+
+def flown_as(scenario: Scenario, own: Scenario, who: str,
+             source: str) -> tuple[Scenario, str | None]:
+    """``scenario`` with the ``dt`` and observation settings of ``own``, the scenario a policy
+    was trained on (:func:`apply_policy_settings`; ``who`` and ``source`` name the policy and
+    where its settings come from in messages).
+
+    Raises:
+        UserError: as :func:`apply_policy_settings`.
+    """
     k = own.observation.n_intruders
     m = len(scenario.aircraft) - 1
     if m > k:
         raise UserError(
-            f"policy {policy.name!r} observes {k} intruder(s) (observation.n_intruders = {k} in "
-            f"{policy.scenario_source}), but scenario {scenario.name!r} has {m} other aircraft; "
+            f"{who} observes {k} intruder(s) (observation.n_intruders = {k} in "
+            f"{source}), but scenario {scenario.name!r} has {m} other aircraft; "
             f"use a policy trained with observation.n_intruders >= {m}"
         )
     changes: list[str] = []
@@ -345,4 +357,4 @@ def apply_policy_settings(scenario: Scenario, policy: PolicyRecord) -> tuple[Sce
             f"the policy's decision interval dt = {own.dt:g} s"
         )
     flown = scenario.with_overrides(dt=own.dt, observation=own.observation)
-    return flown, ", ".join(changes) + f" (from {policy.scenario_source})"
+    return flown, ", ".join(changes) + f" (from {source})"

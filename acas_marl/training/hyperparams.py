@@ -34,7 +34,7 @@ PPO_KEYS = (
 )
 #: Further keys of a hyperparameter file (rl-baselines3-zoo's names, and ``timeout``).
 OTHER_KEYS = ("n_timesteps", "n_envs", "vec", "policy", "env_kwargs", "timeout", "normalize",
-              "eval_episodes", "algo", "cost_limit", "lagrangian", "scenario")
+              "eval_episodes", "algo", "cost_limit", "lagrangian", "scenario", "select")
 #: How PPO treats an episode that ran out of time (see :func:`timeout_is_terminal`).
 TIMEOUT_MODES = ("bootstrap", "terminal")
 #: Vectorisations of the training envs: SB3's DummyVecEnv or acas_marl's batched VecEnv.

@@ -18,6 +18,12 @@ from acas_marl.seeding import callback_seeds
 from acas_marl.sim.core import ACCUMULATOR_FIELDS
 from acas_marl.sim.outcome import Outcome
 from acas_marl.sim.scenario import Scenario
+from acas_marl.training.selection import (
+    Selection,
+    family_rates,
+    is_better,
+    score,
+)
 
 
 # -- evaluation during training ---------------------------------------------------------------
@@ -95,11 +101,17 @@ def make_monitor(
     total_steps: int,
     state: dict[str, Any],
     progress: bool,
+    selection: tuple[Selection, dict[str, Scenario], np.ndarray] | None = None,
 ) -> Any:
     """The SB3 callback of a run: an evaluation of ``eval_episodes`` episodes of ``scenario``
     every ``eval_freq`` steps (:func:`batched_episodes`) keeping the best model, checkpoints,
     the progress bar, and the stop flag that SIGINT/SIGTERM set (SB3 is imported only here,
-    when training)."""
+    when training).
+
+    With ``selection`` (the ``select`` setting, its scenarios as flown and the validation
+    seeds: :mod:`acas_marl.training.selection`) the best model is chosen by the worst scenario
+    instead, every ``selection.every`` steps; the periodic evaluation is still run and logged.
+    """
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Monitor(BaseCallback):
@@ -114,6 +126,9 @@ def make_monitor(
             t = self.num_timesteps
             self.next_eval = (t // eval_freq + 1) * eval_freq
             self.next_ckpt = (t // checkpoint_freq + 1) * checkpoint_freq
+            if selection is not None:
+                every = selection[0].every
+                self.next_select = (t // every + 1) * every
             self.last_bar = t
             if progress:
                 from tqdm import tqdm
@@ -129,6 +144,9 @@ def make_monitor(
             if t >= self.next_eval:
                 self.next_eval += eval_freq
                 self.evaluate()
+            if selection is not None and t >= self.next_select:
+                self.next_select += selection[0].every
+                self.select()
             if t >= self.next_ckpt:
                 self.next_ckpt += checkpoint_freq
                 self.checkpoint()
@@ -149,8 +167,9 @@ def make_monitor(
             best = st["best_mean_reward"] is None or mean > st["best_mean_reward"]
             if best:
                 st["best_mean_reward"] = mean
-                st["best_timesteps"] = self.num_timesteps
-                save_model_atomic(self.model, run_dir / "best_model.zip")
+                if selection is None:  # else the selection chooses the best model
+                    st["best_timesteps"] = self.num_timesteps
+                    save_model_atomic(self.model, run_dir / "best_model.zip")
             row = {
                 "timesteps": self.num_timesteps, "mean_reward": mean,
                 "std_reward": float(res["returns"].std()),
@@ -172,6 +191,34 @@ def make_monitor(
             if self.bar is not None:
                 self.bar.set_postfix(eval=f"{mean:.0f}", goal=f"{res['goal']}/{eval_episodes}",
                                      refresh=False)
+
+        def select(self) -> None:
+            assert selection is not None
+            _, scenarios, seeds = selection
+            st = self.state
+            rates = family_rates(self.model, scenarios, seeds)
+            new = score(rates)
+            best = is_better(new, st.get("best_selection"))
+            if best:
+                st["best_selection"] = [new[0], new[1]]
+                st["best_timesteps"] = self.num_timesteps
+                save_model_atomic(self.model, run_dir / "best_model.zip")
+            row: dict[str, Any] = {"timesteps": self.num_timesteps, "worst_nmac": new[0],
+                                   "mean_goal": new[1], "best": int(best)}
+            for name, v in rates.items():
+                row[f"{name}:nmac"] = v["nmac"]
+                row[f"{name}:goal"] = v["goal"]
+            path = run_dir / "selection.csv"
+            new_file = not path.exists()
+            with open(path, "a", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=list(row))
+                if new_file:
+                    w.writeheader()
+                w.writerow(row)
+            self.logger.record("select/worst_nmac", new[0])
+            self.logger.record("select/mean_goal", new[1])
+            st["timesteps"] = self.num_timesteps
+            write_json_atomic(run_dir / "state.json", st)
 
         def checkpoint(self) -> Path:
             ckpt_dir = run_dir / "checkpoints"

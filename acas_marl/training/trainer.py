@@ -56,6 +56,12 @@ from acas_marl.training.hyperparams import (
 )
 from acas_marl.training.lagrangian import build_model, resolve_algo
 from acas_marl.training.monitor import make_monitor
+from acas_marl.training.selection import (
+    Selection,
+    family_scenarios,
+    parse_selection,
+    validation_seeds,
+)
 from acas_marl.training.signals import stop_on_signals
 
 
@@ -122,7 +128,16 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         "eval_episodes": args.eval_episodes or _positive_int(
             hp.get("eval_episodes", PAPER_EVAL_EPISODES), f"{where}: eval_episodes"),
         "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
+        "select": _selection(hp, sc, where),
     }
+
+
+def _selection(hp: Mapping[str, Any], sc: Scenario, where: str) -> Selection | None:
+    """The hyperparameters' ``select`` setting, checked (its scenarios flyable as trained)."""
+    sel = parse_selection(hp.get("select"), where)
+    if sel is not None:
+        family_scenarios(sel, sc)  # refuse a scenario the policy cannot fly now, not later
+    return sel
 
 
 
@@ -190,6 +205,8 @@ def run(args: argparse.Namespace) -> int:
         "eval_seeds": "acas_marl.seeding.callback_seeds(seed, n, start) (episode counter "
                       "over the run)",
         "checkpoint_freq": settings["checkpoint_freq"],
+        "select_seeds": None if settings["select"] is None else
+        "acas_marl.training.selection.validation_seeds(seed, select.episodes)",
         "threads": args.threads,
         "versions": package_versions(),
         "platform": platform.platform(),
@@ -370,9 +387,14 @@ def _train(
     model: Any, sc: Scenario, run_dir: Path, seed: int, steps: int, settings: Mapping[str, Any],
     state: dict[str, Any], progress: bool, reset_num_timesteps: bool,
 ) -> int:
+    sel = settings.get("select")
+    if sel is None:  # a resumed run: from its recorded hyperparameters
+        sel = _selection(settings.get("hyperparams") or {}, sc, str(run_dir / CONFIG))
+    selection = None if sel is None else (sel, family_scenarios(sel, sc),
+                                          validation_seeds(seed, sel.episodes))
     monitor = make_monitor(
         run_dir, sc, seed, settings["eval_freq"], settings["eval_episodes"],
-        settings["checkpoint_freq"], steps, state, progress,
+        settings["checkpoint_freq"], steps, state, progress, selection,
     )
     start_steps = int(model.num_timesteps)
     t0 = time.perf_counter()
@@ -409,7 +431,11 @@ def _train(
                                  for s in state["segments"]) / total_wall, 1)
         if total_wall > 0 else None,
         "best_mean_reward": state["best_mean_reward"],
-        "best_timesteps": state["best_timesteps"], "segments": state["segments"],
+        "best_timesteps": state["best_timesteps"],
+        **({"best_selection": {"worst_nmac": state["best_selection"][0],
+                               "mean_goal": state["best_selection"][1]}}
+           if state.get("best_selection") is not None else {}),
+        "segments": state["segments"],
     })
     status = "interrupted" if interrupted else "finished"
     policy = run_dir / "best_model.zip" if evaluated else (ckpt if interrupted else
