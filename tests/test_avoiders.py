@@ -212,7 +212,8 @@ def test_value_iteration_converges(tmp_path: Path) -> None:
 def test_mdp_logic_is_deterministic_given_the_table() -> None:
     sc = resolve_scenario("random_encounters")
     seeds = eval_seeds(5, 64)
-    a, b = MDP(), MDP()
+    # the coarse grid of the value-iteration test: solved in ~2 s (the default's ~10 s)
+    a, b = MDP(params=SMALL), MDP(params=SMALL)
     a.bind(sc.aircraft[0], sc)
     b.bind(sc.aircraft[0], sc)
     np.testing.assert_array_equal(a._C, b._C)
