@@ -34,7 +34,6 @@ from typing import Any
 
 import numpy as np
 
-from acas_marl.evaluation.controllers import Controller
 from acas_marl.evaluation.engine import (
     BATCH_SCRIPTED,
     baseline_controllers,
@@ -44,8 +43,6 @@ from acas_marl.evaluation.engine import (
 )
 from acas_marl.seeding import eval_seeds
 from acas_marl.sim.core import Core
-from acas_marl.sim.policies import policy_class
-from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import resolve_scenario
 
 AVOIDERS = ("mvp", "vo", "mdp")
@@ -66,20 +63,6 @@ class Row:
 CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 
 
-def avoiders(sc: Scenario, name: str, period: float | None) -> dict[int, Controller]:
-    """The avoider ``name`` on every learning aircraft, deciding every step (period None: the
-    CLI's ``scripted_controllers``) or every ``period`` seconds."""
-    if period is None:
-        return scripted_controllers(sc, name)
-    out: dict[int, Controller] = {}
-    for i, ac in enumerate(sc.aircraft):
-        if ac.control == "learn":
-            pol = policy_class(name)(period=period)  # type: ignore[call-arg]
-            pol.bind(ac, sc)
-            out[i] = pol
-    return out
-
-
 def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
             names: Sequence[str] = AVOIDERS, clock: str = "wall",
             period: float | None = None) -> list[Row]:
@@ -89,7 +72,7 @@ def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
     ctrls = {"straight": baseline_controllers(sc)}
-    ctrls.update({n: avoiders(sc, n, period) for n in names})
+    ctrls.update({n: scripted_controllers(sc, n, period=period) for n in names})
     for c in ctrls.values():  # compile (or load from numba's cache), build MDP tables
         run_batched(sc, seeds[:64], c, batch=batch, initial_states=init[:64])
     rates: dict[str, list[float]] = {k: [] for k in ctrls}
@@ -118,7 +101,7 @@ def breakdown(scenario: str, episodes: int, batch: int | None,
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
     ctrls = {"straight": baseline_controllers(sc)}
-    ctrls.update({n: avoiders(sc, n, period) for n in names})
+    ctrls.update({n: scripted_controllers(sc, n, period=period) for n in names})
     spent = {"act": 0.0, "step": 0.0}
 
     def timed(f: Callable[..., Any], key: str) -> Callable[..., Any]:

@@ -20,29 +20,16 @@ from collections.abc import Sequence
 import numpy as np
 
 from acas_marl.evaluation import run_batched
-from acas_marl.evaluation.engine import encounters
+from acas_marl.evaluation.engine import encounters, scripted_controllers
 from acas_marl.evaluation.oracle import avoidable, conditional_nmac
 from acas_marl.evaluation.stats import clopper_pearson
 from acas_marl.seeding import eval_seeds
 from acas_marl.sim.core import GOAL
-from acas_marl.sim.policies import Policy, policy_class
-from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import resolve_scenario
 
 SCENARIOS = ("crossing", "overtaking", "random_encounters", "two_intruders",
              "cooperative_pair", "cooperative_four")
 AVOIDERS = ("mvp", "vo", "mdp")
-
-
-def avoiders(sc: Scenario, name: str, period: float | None) -> dict[int, Policy]:
-    """``name`` on every learning aircraft, deciding every step (None) or every ``period``."""
-    out: dict[int, Policy] = {}
-    for i, ac in enumerate(sc.aircraft):
-        if ac.control == "learn":
-            pol = policy_class(name)(period=period)  # type: ignore[call-arg]
-            pol.bind(ac, sc)
-            out[i] = pol
-    return out
 
 
 def _pct(k: int, n: int) -> str:
@@ -59,7 +46,8 @@ def rows(scenario: str, episodes: int, periods: Sequence[float]) -> list[str]:
     out = []
     for name in AVOIDERS:
         for period in (None, *periods):
-            r = run_batched(sc, seeds, avoiders(sc, name, period), initial_states=init)
+            r = run_batched(sc, seeds, scripted_controllers(sc, name, period=period),
+                            initial_states=init)
             k = int(r.nmac.sum())
             if mask is not None:
                 c = conditional_nmac(r, mask)

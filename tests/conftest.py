@@ -5,10 +5,26 @@ from __future__ import annotations
 import importlib.util
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 
+import pytest
+
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="module")
+def mdp_table_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """A temporary cache of MDP tables (``ACAS_MARL_CACHE``) for one test module, so that the
+    tables its avoiders solve go there and not to the user's cache."""
+    from acas_marl.sim.avoiders.mdp_table import CACHE_ENV
+
+    mp = pytest.MonkeyPatch()
+    path = tmp_path_factory.mktemp("acas_cache")
+    mp.setenv(CACHE_ENV, str(path))
+    yield path
+    mp.undo()
 
 
 def load_experiment(name: str) -> ModuleType:

@@ -3,23 +3,20 @@ hold in between, and that a period flies the same episodes in a batch as one at 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 from hand_encounters import ENCOUNTERS
 from hand_encounters import encounter as _encounter
 
 from acas_marl.evaluation import run_batched, run_reference
+from acas_marl.evaluation.controllers import Controller
 from acas_marl.evaluation.engine import encounters, scripted_controllers
 from acas_marl.seeding import eval_seeds
 from acas_marl.sim.avoiders.common import GONE, decisions, period_steps
 from acas_marl.sim.avoiders.mdp import MDP
-from acas_marl.sim.avoiders.mdp_table import CACHE_ENV
 from acas_marl.sim.avoiders.mvp import MVP
 from acas_marl.sim.avoiders.vo import VO
 from acas_marl.sim.core import ACTIVE, GOAL, Core
-from acas_marl.sim.policies import Policy
 from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import resolve_scenario
 
@@ -27,23 +24,12 @@ CLASSES: dict[str, type[MVP] | type[VO] | type[MDP]] = {"mvp": MVP, "vo": VO, "m
 NAMES = [pytest.param(n, marks=pytest.mark.slow) if n == "mdp" else n for n in CLASSES]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """MDP tables go to a temporary cache, not the user's."""
-    mp = pytest.MonkeyPatch()
-    mp.setenv(CACHE_ENV, str(tmp_path_factory.mktemp("acas_cache")))
-    yield
-    mp.undo()
+#: MDP tables go to a temporary cache, not the user's (conftest.py).
+pytestmark = pytest.mark.usefixtures("mdp_table_cache")
 
 
-def _avoiders(sc: Scenario, name: str, period: float | None) -> dict[int, Policy]:
-    out: dict[int, Policy] = {}
-    for i, ac in enumerate(sc.aircraft):
-        if ac.control == "learn":
-            p = CLASSES[name](period=period)
-            p.bind(ac, sc)
-            out[i] = p
-    return out
+def _avoiders(sc: Scenario, name: str, period: float | None) -> dict[int, Controller]:
+    return scripted_controllers(sc, name, period=period)
 
 
 def test_negative_slots_are_refused() -> None:

@@ -7,7 +7,6 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,6 @@ from acas_marl.evaluation.engine import encounters, scripted_controllers
 from acas_marl.seeding import eval_seeds
 from acas_marl.sim.avoiders.mdp import MDP
 from acas_marl.sim.avoiders.mdp_table import (
-    CACHE_ENV,
     MDPParams,
     get_table,
     load_table,
@@ -38,13 +36,8 @@ from acas_marl.sim.scenario_io import load_scenario_text, resolve_scenario
 AVOIDERS = ("mvp", "vo", "mdp")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """MDP tables go to a temporary cache, not the user's."""
-    mp = pytest.MonkeyPatch()
-    mp.setenv(CACHE_ENV, str(tmp_path_factory.mktemp("acas_cache")))
-    yield
-    mp.undo()
+#: MDP tables go to a temporary cache, not the user's (conftest.py).
+pytestmark = pytest.mark.usefixtures("mdp_table_cache")
 
 
 @pytest.mark.parametrize(

@@ -180,11 +180,13 @@ def policy_controllers(scenario: Scenario, controller: Controller) -> dict[int, 
     return {i: controller for i, ac in enumerate(scenario.aircraft) if ac.control == "learn"}
 
 
-def scripted_controllers(scenario: Scenario, name: str) -> dict[int, Controller]:
+def scripted_controllers(scenario: Scenario, name: str,
+                         **params: Any) -> dict[int, Controller]:
     """The scripted policy ``name`` (``mvp``, ``vo``, ``mdp``, ...) for every learning
-    aircraft, one instance each (a policy is bound to the aircraft it flies)."""
-    return {i: make_policy(name, ac, scenario) for i, ac in enumerate(scenario.aircraft)
-            if ac.control == "learn"}
+    aircraft, one instance each (a policy is bound to the aircraft it flies), constructed with
+    ``params`` (e.g. ``period=0.1``)."""
+    return {i: make_policy(name, ac, scenario, **params)
+            for i, ac in enumerate(scenario.aircraft) if ac.control == "learn"}
 
 
 def trajectory_shape(scenario: Scenario, n: int, record: int,

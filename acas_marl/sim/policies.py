@@ -28,6 +28,7 @@ import os
 import sys
 from collections.abc import Mapping
 from importlib import metadata
+from typing import Any
 
 import numpy as np
 
@@ -275,9 +276,11 @@ def policy_class(name: str, trust: bool | None = None) -> type[Policy]:
     )
 
 
-def make_policy(name: str, aircraft: AircraftSpec, scenario: Scenario) -> Policy:
-    """Instantiate and bind the policy ``name`` for ``aircraft``."""
-    policy = policy_class(name)()
+def make_policy(name: str, aircraft: AircraftSpec, scenario: Scenario,
+                **params: Any) -> Policy:
+    """Instantiate the policy ``name`` with the constructor arguments ``params`` (e.g. an
+    avoider's ``period``) and bind it for ``aircraft``."""
+    policy = policy_class(name)(**params)
     policy.bind(aircraft, scenario)
     return policy
 
