@@ -115,10 +115,27 @@ def test_a_run_keeps_the_selections_best(tmp_path: Path) -> None:
     assert summary["best_selection"]["worst_nmac"] == float(rows[first_best]["worst_nmac"])
     config = json.loads((out / "config.json").read_text())
     assert "validation_seeds" in config["select_seeds"]
+    # the mixture's evaluation no longer marks a best model
+    assert all(r["best"] == "0" for r in csv.DictReader((out / "evaluations.csv").open()))
     # resuming continues the selection from the run's recorded settings
     assert trainer.run(_parse(["--resume", str(out), "--steps", "1024", "--no-progress"])) == 0
     rows = list(csv.DictReader((out / "selection.csv").open()))
     assert [int(r["timesteps"]) for r in rows] == [256, 512, 768, 1024]
+
+
+def test_a_corrupt_selection_state_is_refused_on_resume(tmp_path: Path) -> None:
+    hp = tmp_path / "hp.yaml"
+    hp.write_text(TINY_HP)
+    out = tmp_path / "run"
+    argv = ["--steps", "256", "--eval-freq", "256", "--eval-episodes", "2",
+            "--checkpoint-freq", "256", "--no-progress", "--hyperparams", str(hp),
+            "--out", str(out)]
+    assert trainer.run(_parse(argv)) == 0
+    state = json.loads((out / "state.json").read_text())
+    state["best_selection"] = "good"
+    (out / "state.json").write_text(json.dumps(state))
+    with pytest.raises(UserError, match="best_selection must be null"):
+        trainer.run(_parse(["--resume", str(out), "--steps", "512", "--no-progress"]))
 
 
 def test_a_bad_select_stops_before_training(tmp_path: Path) -> None:

@@ -174,7 +174,9 @@ def make_monitor(
                 "timesteps": self.num_timesteps, "mean_reward": mean,
                 "std_reward": float(res["returns"].std()),
                 "mean_length": float(res["lengths"].mean()), "goal": res["goal"],
-                "collision": res["collision"], "timeout": res["timeout"], "best": int(best),
+                "collision": res["collision"], "timeout": res["timeout"],
+                # with a selection, the kept model is marked in selection.csv instead
+                "best": int(best and selection is None),
             }
             path = run_dir / "evaluations.csv"
             new = not path.exists()

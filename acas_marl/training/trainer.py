@@ -302,6 +302,11 @@ def _resume_state(record: RunDirectory) -> dict[str, Any]:
     best = state.get("best_mean_reward")
     if best is not None and (isinstance(best, bool) or not isinstance(best, (int, float))):
         raise UserError(f"{where}: best_mean_reward must be a number or null, got {best!r}")
+    sel = state.get("best_selection")
+    if sel is not None and not (isinstance(sel, list) and len(sel) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in sel)):
+        raise UserError(f"{where}: best_selection must be null or [worst NMAC rate, mean GOAL], "
+                        f"got {sel!r}")
     segments = state.get("segments", [])
     if not isinstance(segments, list):
         raise UserError(f"{where}: segments must be a list, got {type(segments).__name__}")
