@@ -175,6 +175,7 @@ def test_vo_never_picks_a_blocked_heading_when_a_free_one_exists() -> None:
 SMALL = {"n_theta": 24, "n_psi": 24}
 
 
+@pytest.mark.slow  # ~3.5 s; the default suite solves the same coarse table elsewhere
 def test_value_iteration_converges(tmp_path: Path) -> None:
     params = MDPParams(**SMALL)
     table = solve(params)

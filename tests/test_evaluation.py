@@ -78,6 +78,7 @@ def test_encounters_are_those_of_env_reset() -> None:
             assert infos[a]["psi"] == pytest.approx(init[k, i, 2], abs=1e-9)
 
 
+@pytest.mark.slow  # ~3.6 s; the pretrained and PPO equivalence tests stay in the default suite
 def test_batched_equals_one_encounter_baseline_200_seeds() -> None:
     sc = paper()
     seeds = eval_seeds(0, 200)

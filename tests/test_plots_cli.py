@@ -33,6 +33,7 @@ def _one_line_error(err: str, command: str, text: str) -> None:
     assert lines[0].startswith(f"acas-marl {command}: error: ") and text in lines[0], err
 
 
+@pytest.mark.slow  # evaluate, plot and render end to end: ~4 s (the budget of the default suite)
 def test_evaluate_plot_render(
     tmp_path: Path, tiny_policy: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
