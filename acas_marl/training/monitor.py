@@ -219,6 +219,7 @@ def make_monitor(
                 w.writerow(row)
             self.logger.record("select/worst_nmac", new[0])
             self.logger.record("select/mean_goal", new[1])
+            self.logger.dump(self.num_timesteps)
             st["timesteps"] = self.num_timesteps
             write_json_atomic(run_dir / "state.json", st)
 
