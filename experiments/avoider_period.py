@@ -2,7 +2,7 @@
 period"): P(NMAC), P(NMAC | avoidable) and GOAL of MVP, VO and the MDP logic deciding every
 step and every ``--periods`` seconds, on the same encounters (``acas-marl evaluate --seed 0``'s).
 
-    python experiments/avoider_period.py                         # the docs' table (~10 min)
+    python experiments/avoider_period.py                         # the docs' table (~15 min)
     python experiments/avoider_period.py --episodes 500 --scenarios crossing   # a quick look
 
 The oracle (``acas_marl.evaluation.oracle.avoidable``) runs once per scenario where it applies
