@@ -3,11 +3,15 @@ hold in between, and that a period flies the same episodes in a batch as one at 
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hand_encounters import ENCOUNTERS
 from hand_encounters import encounter as _encounter
 
+from acas_marl.cli import main as cli_main
 from acas_marl.evaluation import run_batched, run_reference
 from acas_marl.evaluation.controllers import Controller
 from acas_marl.evaluation.engine import encounters, scripted_controllers
@@ -182,3 +186,45 @@ def test_a_period_gives_the_same_episodes_batched_and_one_at_a_time(name: str) -
     np.testing.assert_array_equal(batched.acc, reference.acc)
     # the CLI's instances keep the default: every step
     assert all(getattr(c, "period", 0) is None for c in scripted_controllers(sc, name).values())
+
+
+def test_a_ray_recipe_carries_the_period() -> None:
+    """What a Ray worker builds for ``evaluate --ray --avoider-period 0.1``."""
+    from acas_marl.evaluation.distributed import ControllerRecipe
+
+    sc = resolve_scenario("crossing")
+    built = ControllerRecipe("scripted", name="mvp", params={"period": 0.1}).build(sc)
+    assert [getattr(c, "period_steps", None) for c in built.values()] == [10]
+    plain = ControllerRecipe("scripted", name="mvp").build(sc)
+    assert [getattr(c, "period_steps", None) for c in plain.values()] == [1]
+
+
+@pytest.mark.slow  # two evaluations and a render through the CLI: ~14 s on a clean clone
+def test_cli_avoider_period(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--avoider-period`` flies the avoider of ``evaluate`` and ``render`` with that period
+    (recorded in summary.json; other episodes than deciding every step) and is refused, in one
+    line, for a policy that is not a scripted avoider and for a period that is not a multiple
+    of the scenario's dt."""
+    monkeypatch.chdir(tmp_path)
+    common = ["evaluate", "--policy", "vo", "--scenario", "random_encounters", "--episodes",
+              "60", "--no-progress", "--trajectories", "0"]
+    assert cli_main([*common, "--out", "every"]) == 0
+    assert cli_main([*common, "--avoider-period", "0.5", "--out", "held"]) == 0
+    every = json.loads((tmp_path / "every" / "summary.json").read_text())
+    held = json.loads((tmp_path / "held" / "summary.json").read_text())
+    assert every["avoider_period"] is None and held["avoider_period"] == 0.5
+    a = (tmp_path / "every" / "episodes.csv").read_text()
+    b = (tmp_path / "held" / "episodes.csv").read_text()
+    assert a != b  # the policy's episodes differ (the baseline's are the same)
+    assert cli_main(["render", "--policy", "mvp", "--scenario", "crossing", "--seed", "2",
+                     "--avoider-period", "0.1", "--out", "mvp.gif", "--no-progress",
+                     "--width", "64"]) == 0
+    assert (tmp_path / "mvp.gif").is_file()
+    capsys.readouterr()
+    assert cli_main(["evaluate", "--policy", "pretrained", "--avoider-period", "0.1",
+                     "--episodes", "5", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--avoider-period applies to --policy mvp|vo|mdp" in err[0]
+    assert cli_main([*common, "--avoider-period", "0.015"]) == 2
+    assert "whole number (>= 1) of the scenario's time step" in capsys.readouterr().err

@@ -13,14 +13,42 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import math
 import sys
 from pathlib import Path
+from typing import Any
 
 from acas_marl.errors import UserError
 from acas_marl.run_record import scenario_for
 from acas_marl.sim.avoiders.mdp import scenario_params
 from acas_marl.sim.avoiders.mdp_table import cache_dir, get_table, save_table, solve, table_path
 from acas_marl.sim.policies import AVOIDERS, policy_class
+
+
+def add_avoider_period(parser: argparse.ArgumentParser) -> None:
+    """``--avoider-period SECONDS`` of ``evaluate`` and ``render``."""
+    parser.add_argument("--avoider-period", type=float, default=None, metavar="SECONDS",
+                        help="with --policy mvp|vo|mdp: decide every SECONDS (a whole number "
+                             "of the scenario's dt) and hold the decision in between "
+                             "(default: every step; docs/baselines.md#decision-period)")
+
+
+def avoider_params(args: argparse.Namespace) -> dict[str, Any]:
+    """The constructor arguments ``--avoider-period`` gives the avoider of ``--policy``.
+
+    Raises:
+        UserError: ``--avoider-period`` with a policy that is not a scripted avoider, or not a
+            positive number.
+    """
+    period = getattr(args, "avoider_period", None)
+    if period is None:
+        return {}
+    if args.policy not in AVOIDERS:
+        raise UserError(f"--avoider-period applies to --policy {'|'.join(AVOIDERS)}, "
+                        f"not {args.policy!r}")
+    if not (math.isfinite(period) and period > 0):
+        raise UserError(f"--avoider-period must be a positive number of seconds, got {period}")
+    return {"period": period}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from acas_marl.cli.avoiders import add_avoider_period, avoider_params
 from acas_marl.errors import UserError
 from acas_marl.evaluation.controllers import Controller, load_policy
 from acas_marl.evaluation.distributed import ControllerRecipe, evaluate_on_ray
@@ -51,6 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="SB3 model .zip (or a training run directory), 'pretrained' (the "
                              "policy shipped with acas_marl), 'baseline' (straight flight) or a "
                              "scripted avoider: mvp, vo, mdp (docs/baselines.md), fly_to_goal")
+    add_avoider_period(parser)
     parser.add_argument("--episodes", type=int, default=1000,
                         help="Monte-Carlo encounters per run (default 1000)")
     parser.add_argument("--seed", type=int, default=0,
@@ -146,6 +148,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
     if args.trajectories < 0 or args.trajectory_stride < 1:
         raise UserError("--trajectories must be >= 0 and --trajectory-stride >= 1")
+    avoider_params(args)  # checked before anything runs
     policy = resolve_policy(args.policy)
     kind, ppath = policy.kind, policy.path
     sc, sc_name = scenario_for(args.scenario, policy)
@@ -170,7 +173,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     elif kind == "scripted":
         policy_name = args.policy
         try:
-            runs["policy"] = scripted_controllers(sc, args.policy)
+            runs["policy"] = scripted_controllers(sc, args.policy, **avoider_params(args))
         except ValueError as exc:
             raise UserError(f"--policy {args.policy}: {exc}") from None
     else:
@@ -216,6 +219,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         "seed": args.seed,
         "seeds": f"{EVAL_SEED_BASE} * (1 + seed) + k, k = 0 .. episodes - 1",
         "policy_name": policy_name,
+        "avoider_period": args.avoider_period,
         "replay": shlex.join(
             ["acas-marl", "render", "--policy", args.policy]
             + ([] if args.scenario is None else ["--scenario", args.scenario])
@@ -262,7 +266,8 @@ def _recipes(runs: dict[str, dict[int, Controller]], kind: str, args: argparse.N
     """What each Ray worker needs to build the controllers of ``runs`` itself."""
     recipes = {"baseline": ControllerRecipe("baseline")}
     if kind == "scripted":
-        recipes["policy"] = ControllerRecipe("scripted", name=args.policy)
+        recipes["policy"] = ControllerRecipe("scripted", name=args.policy,
+                                             params=avoider_params(args))
     elif "policy" in runs:
         recipes["policy"] = ControllerRecipe.from_file(ppath, trust=args.trust_policy)
     return {k: recipes[k] for k in runs}

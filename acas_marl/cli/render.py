@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from acas_marl.cli.avoiders import add_avoider_period, avoider_params
 from acas_marl.cli.evaluate import load_controller
 from acas_marl.errors import UserError
 from acas_marl.evaluation.engine import (
@@ -25,6 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", default="baseline",
                         help="SB3 model .zip (or run directory), 'pretrained', 'baseline' "
                              "(default) or a scripted avoider: mvp, vo, mdp, fly_to_goal")
+    add_avoider_period(parser)
     parser.add_argument("--seed", type=int, default=0,
                         help="env reset seed of the encounter (the 'seed' column of "
                              "episodes.csv; default 0)")
@@ -60,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--out {args.out}: the file name must end in .gif")
     if not out.parent.exists():
         raise UserError(f"--out {args.out}: directory {str(out.parent)!r} does not exist")
+    avoider_params(args)  # checked before anything runs
     policy = resolve_policy(args.policy)
     sc, _ = scenario_for(args.scenario, policy)
     applied = None
@@ -67,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         sc, applied = apply_policy_settings(sc, policy)
     if policy.kind == "scripted":
         try:
-            ctrls = scripted_controllers(sc, policy.name)
+            ctrls = scripted_controllers(sc, policy.name, **avoider_params(args))
         except ValueError as exc:
             raise UserError(f"--policy {policy.name}: {exc}") from None
     elif policy.path is None:

@@ -26,8 +26,8 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +58,7 @@ class ControllerRecipe:
             ``"policy"`` (the SB3 zip in ``policy_zip``, shared by every learning aircraft).
         name: the scripted avoider (``mvp``, ``vo``, ``mdp``, ``fly_to_goal``, ...).
         policy_zip: the policy file's bytes.
+        params: the scripted policy's constructor arguments (e.g. an avoider's ``period``).
         trust: load the zip with SB3's own (unpickling) loader; see ``--trust-policy``.
     """
 
@@ -65,6 +66,7 @@ class ControllerRecipe:
     name: str | None = None
     policy_zip: bytes | None = None
     trust: bool = False
+    params: Mapping[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_file(cls, path: str | Path, trust: bool = False) -> ControllerRecipe:
@@ -80,7 +82,7 @@ class ControllerRecipe:
             return baseline_controllers(scenario)
         if self.kind == "scripted":
             assert self.name is not None
-            return scripted_controllers(scenario, self.name)
+            return scripted_controllers(scenario, self.name, **self.params)
         if self.kind == "policy":
             assert self.policy_zip is not None
             with tempfile.TemporaryDirectory() as tmp:
