@@ -89,14 +89,20 @@ def test_score_and_order() -> None:
     assert not is_better((0.03, 0.9), [0.03, 0.9])  # a full tie keeps the earlier model
 
 
-def test_a_run_keeps_the_selections_best(tmp_path: Path) -> None:
+def _tiny_run(tmp_path: Path, steps: int) -> Path:
+    """A run of ``steps`` steps with :data:`TINY_HP` (a selection every 256 steps); its dir."""
     hp = tmp_path / "hp.yaml"
     hp.write_text(TINY_HP)
     out = tmp_path / "run"
-    argv = ["--steps", "768", "--eval-freq", "256", "--eval-episodes", "2",
+    argv = ["--steps", str(steps), "--eval-freq", "256", "--eval-episodes", "2",
             "--checkpoint-freq", "256", "--no-progress", "--hyperparams", str(hp),
             "--out", str(out)]
     assert trainer.run(_parse(argv)) == 0
+    return out
+
+
+def test_a_run_keeps_the_selections_best(tmp_path: Path) -> None:
+    out = _tiny_run(tmp_path, 768)
     rows = list(csv.DictReader((out / "selection.csv").open()))
     assert [int(r["timesteps"]) for r in rows] == [256, 512, 768]
     assert set(rows[0]) == {"timesteps", "worst_nmac", "mean_goal", "best", "head_on:nmac",
@@ -124,13 +130,7 @@ def test_a_run_keeps_the_selections_best(tmp_path: Path) -> None:
 
 
 def test_a_corrupt_selection_state_is_refused_on_resume(tmp_path: Path) -> None:
-    hp = tmp_path / "hp.yaml"
-    hp.write_text(TINY_HP)
-    out = tmp_path / "run"
-    argv = ["--steps", "256", "--eval-freq", "256", "--eval-episodes", "2",
-            "--checkpoint-freq", "256", "--no-progress", "--hyperparams", str(hp),
-            "--out", str(out)]
-    assert trainer.run(_parse(argv)) == 0
+    out = _tiny_run(tmp_path, 256)
     state = json.loads((out / "state.json").read_text())
     state["best_selection"] = "good"
     (out / "state.json").write_text(json.dumps(state))
