@@ -8,7 +8,8 @@ the layers below it, never above::
     envs        parallel, single_agent, vec_env, shared_policy, wrappers, info, rendering;
                 the adapters torchrl and rllib (optional extras)
     records     run_record, policy_zip, policy_file
-    evaluation  stats, controllers, engine, summary, multi_agent, files, report
+    evaluation  stats, controllers, engine, workers, reference, summary, multi_agent, files,
+                report, and the rare-event, oracle and distributed modules
     training    hyperparams, envs, monitor, trainer, mappo
     viz         figures, gif
     cli         one module per command; docgen; the package's __init__ (the public names)

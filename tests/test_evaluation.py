@@ -21,8 +21,8 @@ from acas_marl.evaluation import (
     load_policy,
     policy_controllers,
     run_batched,
-    run_reference,
 )
+from acas_marl.evaluation.reference import run_reference
 from acas_marl.evaluation.stats import clopper_pearson, rate_ratio_interval
 from acas_marl.run_record import PolicyRecord, scenario_for, training_scenario
 from acas_marl.seeding import eval_seeds

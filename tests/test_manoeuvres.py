@@ -16,9 +16,9 @@ from acas_marl.evaluation.engine import (
     baseline_controllers,
     encounters,
     run_batched,
-    run_reference,
 )
 from acas_marl.evaluation.rare_events import EncounterSpace, r_nmac, simulator
+from acas_marl.evaluation.reference import run_reference
 from acas_marl.evaluation.stress import find_failures, replay_scenario
 from acas_marl.sim.core import COLLISION
 from acas_marl.sim.scenario_io import load_scenario, load_scenario_text, save_scenario

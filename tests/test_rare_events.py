@@ -12,7 +12,7 @@ import pytest
 from scipy import stats
 
 from acas_marl.cli import main
-from acas_marl.evaluation.engine import baseline_controllers, encounters, run_reference
+from acas_marl.evaluation.engine import baseline_controllers, encounters
 from acas_marl.evaluation.importance import replicated_estimate, stratified_estimate
 from acas_marl.evaluation.rare_events import (
     EncounterSpace,
@@ -22,6 +22,7 @@ from acas_marl.evaluation.rare_events import (
     r_nmac,
     simulator,
 )
+from acas_marl.evaluation.reference import run_reference
 from acas_marl.evaluation.stress import find_failures, replay_scenario
 from acas_marl.evaluation.workers import run_parallel
 from acas_marl.sim.core import COLLISION

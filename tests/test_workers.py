@@ -11,11 +11,19 @@ import acas_marl
 from acas_marl.evaluation.engine import (
     baseline_controllers,
     encounters,
+    in_order,
     policy_controllers,
     run_batched,
     scripted_controllers,
 )
-from acas_marl.evaluation.workers import _can_fork, _shards, run_parallel
+from acas_marl.evaluation.workers import (
+    _can_fork,
+    _forked,
+    _shards,
+    _shared,
+    _shared_blocks,
+    run_parallel,
+)
 from acas_marl.sim.scenario_io import resolve_scenario
 
 pytestmark = pytest.mark.skipif(not _can_fork(), reason="workers fork on Linux only")
@@ -33,6 +41,26 @@ def _same(a: object, b: object) -> None:
 def test_shards_cover_the_seeds_in_order() -> None:
     assert _shards(10, 3) == [(0, 3), (3, 7), (7, 10)]
     assert _shards(2, 4) == [(0, 1), (1, 2)]
+
+
+def test_blocks_in_order_cover_the_episodes_once() -> None:
+    take = in_order(10, 4)
+    assert [take(), take(), take(), take()] == [(0, 4), (4, 8), (8, 10), None]
+
+
+def test_shared_blocks_go_to_exactly_one_worker_each() -> None:
+    n, size = 1000, 7
+    owner = _shared((n,), np.int64, -1)
+    take = _shared_blocks(n, size)
+
+    def work(k: int, lo: int, hi: int) -> None:
+        while (block := take()) is not None:
+            assert (owner[block[0] : block[1]] == -1).all()
+            owner[block[0] : block[1]] = k
+
+    _forked(work, [(0, n)] * 3, "blocks")
+    assert (owner >= 0).all()  # every episode handed out, none twice (asserted above)
+    assert take() is None  # and the counter is spent for this process too
 
 
 @pytest.mark.parametrize("policy", [

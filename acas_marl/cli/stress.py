@@ -22,8 +22,9 @@ import numpy as np
 
 from acas_marl.cli.estimate import add_policy_arguments, fly, space_of
 from acas_marl.errors import UserError
-from acas_marl.evaluation.engine import primary_aircraft, run_reference
+from acas_marl.evaluation.engine import primary_aircraft
 from acas_marl.evaluation.rare_events import r_nmac, simulator
+from acas_marl.evaluation.reference import run_reference
 from acas_marl.evaluation.stress import find_failures, replay_scenario
 from acas_marl.sim.core import COLLISION
 from acas_marl.sim.policies import check_turns

@@ -4,8 +4,9 @@ Layers, each importing only the ones before it:
 
 * :mod:`~acas_marl.evaluation.stats`: exact intervals and tests (scipy.stats);
 * :mod:`~acas_marl.evaluation.controllers`: what flies an aircraft (SB3 models on a batch);
-* :mod:`~acas_marl.evaluation.engine`: the batched engine over one core, and the
-  one-encounter reference path it is tested against;
+* :mod:`~acas_marl.evaluation.engine`: the batched engine over one core;
+  :mod:`~acas_marl.evaluation.workers`: the same over every core;
+  :mod:`~acas_marl.evaluation.reference`: the one-encounter path the engine is tested against;
 * :mod:`~acas_marl.evaluation.summary`, :mod:`~acas_marl.evaluation.multi_agent`: the numbers
   of a run (one aircraft, every aircraft);
 * :mod:`~acas_marl.evaluation.files`, :mod:`~acas_marl.evaluation.report`: result files (and
@@ -20,9 +21,9 @@ from acas_marl.evaluation.engine import (
     encounters,
     policy_controllers,
     run_batched,
-    run_reference,
 )
 from acas_marl.evaluation.files import write_episodes_csv, write_trajectories
+from acas_marl.evaluation.reference import run_reference
 from acas_marl.evaluation.report import format_report
 from acas_marl.evaluation.summary import compare, summarize
 

@@ -30,9 +30,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from acas_marl.envs.parallel import AcasParallelEnv
-from acas_marl.envs.wrappers import ScriptedAgents
-from acas_marl.evaluation.controllers import Controller, SB3Controller
+from acas_marl.evaluation.controllers import Controller
 from acas_marl.sim.core import (
     A_PATH,
     A_T_END,
@@ -46,11 +44,9 @@ from acas_marl.sim.core import (
     O_V_CLOSING,
     O_X,
     O_Y,
-    TIMEOUT,
     Core,
 )
-from acas_marl.sim.outcome import Outcome
-from acas_marl.sim.policies import Policy, StraightFlight, make_policy, scenario_policies
+from acas_marl.sim.policies import StraightFlight, make_policy, scenario_policies
 from acas_marl.sim.sampling import sample_encounters
 from acas_marl.sim.scenario import Scenario
 
@@ -217,6 +213,47 @@ def _finished(status: np.ndarray, slot_ep: np.ndarray, out: np.ndarray) -> int:
     return n
 
 
+#: Episodes a run takes at a time from its seed bank (drawing their encounters together).
+BLOCK = 1024
+
+#: Where a run's next episodes come from: ``(lo, hi)``, the next block of episode indices, or
+#: None when there are none left.
+BlockSource = Callable[[], "tuple[int, int] | None"]
+
+
+def in_order(n: int, size: int = BLOCK) -> BlockSource:
+    """The episodes ``0 .. n - 1`` in blocks of ``size`` (one process's run)."""
+    lo = 0
+
+    def take() -> tuple[int, int] | None:
+        nonlocal lo
+        if lo >= n:
+            return None
+        block = (lo, min(n, lo + size))
+        lo = block[1]
+        return block
+
+    return take
+
+
+@dataclass
+class EpisodeArrays:
+    """The per-episode arrays a run writes, indexed by episode (shared memory in workers)."""
+
+    outcome: np.ndarray
+    steps: np.ndarray
+    acc: np.ndarray
+    traj: np.ndarray | None
+
+    @classmethod
+    def empty(cls, scenario: Scenario, n: int, record: int, record_stride: int) -> EpisodeArrays:
+        N = len(scenario.aircraft)
+        shape = trajectory_shape(scenario, n, record, record_stride)
+        return cls(np.zeros((n, N), dtype=np.int8), np.zeros(n, dtype=np.int64),
+                   np.zeros((n, N, A_T_END + 1 - A_PATH)),
+                   np.full(shape, np.nan, dtype=np.float32) if shape[0] else None)
+
+
 def run_batched(
     scenario: Scenario,
     seeds: np.ndarray | Sequence[int],
@@ -241,7 +278,7 @@ def run_batched(
         record_stride: record every ``record_stride``-th step (and each episode's last one).
         progress: called with the number of episodes that just finished.
         initial_states: ``encounters(scenario, seeds)`` if already drawn (a policy and the
-            baseline share them); drawn chunk by chunk otherwise.
+            baseline share them); drawn block by block otherwise.
         rewards: compute the rewards, and so each episode's ``return``; off by default (the
             rest of the results does not need them; the ``return`` metric is then NaN).
 
@@ -252,28 +289,56 @@ def run_batched(
     Returns:
         The per-episode results, in the order of ``seeds``.
     """
-    if batch is not None and batch < 1:
-        raise ValueError(f"batch must be >= 1, got {batch}")
-    if record_stride < 1:
-        raise ValueError(f"record_stride must be >= 1, got {record_stride}")
     t0 = time.perf_counter()
     seeds = np.asarray(seeds, dtype=np.int64)
     n = int(seeds.shape[0])
     ctrl = all_controllers(scenario, controllers)
-    if batch is None:  # from the controllers resolved once (scripted ones are built here)
-        batch = _batch_for(ctrl)
+    batch = check_run_args(scenario, n, ctrl, batch, record_stride, initial_states)
+    out = EpisodeArrays.empty(scenario, n, record, record_stride)
+    if n:
+        fly(scenario, seeds, ctrl, min(batch, n), in_order(n, max(batch, BLOCK)), out,
+            record_stride, progress, initial_states, rewards)
+    return EpisodeResults(
+        scenario, seeds, out.outcome, out.steps, out.acc, out.traj, record_stride,
+        wall_s=time.perf_counter() - t0, extra={"batch": batch},
+    )
+
+
+def check_run_args(scenario: Scenario, n: int, ctrl: Mapping[int, Controller],
+                   batch: int | None, record_stride: int,
+                   initial_states: np.ndarray | None) -> int:
+    """The checks :func:`run_batched` makes before it runs; the batch size it uses (``batch``,
+    or :func:`default_batch` of the resolved controllers ``ctrl``)."""
+    if batch is not None and batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
+    if record_stride < 1:
+        raise ValueError(f"record_stride must be >= 1, got {record_stride}")
+    if initial_states is not None:
+        shape = (n, len(scenario.aircraft), scenario.encounter_columns)
+        if np.shape(initial_states) != shape:
+            raise ValueError(
+                f"initial_states must have shape {shape}, got {np.shape(initial_states)}")
+    return _batch_for(ctrl) if batch is None else int(batch)
+
+
+def fly(
+    scenario: Scenario,
+    seeds: np.ndarray,
+    ctrl: Mapping[int, Controller],
+    M: int,
+    next_block: BlockSource,
+    out: EpisodeArrays,
+    record_stride: int,
+    progress: Callable[[int], None] | None,
+    initial_states: np.ndarray | None,
+    rewards: bool,
+) -> None:
+    """Fly the episodes that ``next_block`` hands out, ``M`` at a time in one core, and write
+    each one's results at its index in ``out`` (:func:`run_batched`, and each worker of
+    :func:`acas_marl.evaluation.workers.run_parallel`, which share one block source so that
+    a faster worker flies more episodes). An episode's results do not depend on which
+    episodes share its batch, so any order of the blocks gives the same arrays."""
     N = len(scenario.aircraft)
-    n_acc = A_T_END + 1 - A_PATH
-    outcome = np.zeros((n, N), dtype=np.int8)
-    steps_out = np.zeros(n, dtype=np.int64)
-    acc = np.zeros((n, N, n_acc))
-    shape = trajectory_shape(scenario, n, record, record_stride)
-    K = shape[0]
-    traj = np.full(shape, np.nan, dtype=np.float32) if K else None
-    if n == 0:
-        return EpisodeResults(scenario, seeds, outcome, steps_out, acc, traj, record_stride,
-                              extra={"batch": batch})
-    M = min(batch, n)
     observe = [i for i, c in ctrl.items() if reads_obs(c)]
     core = Core(scenario, M, rewards=rewards, observe=observe)
     slot_ep = np.full(M, -1, dtype=np.int64)
@@ -282,24 +347,31 @@ def run_batched(
     uses_info = {i: bool(getattr(c, "uses_info", True)) for i, c in ctrl.items()}
     whole = {i: bool(getattr(c, "whole_batch", False)) for i, c in ctrl.items()}
     actions = np.zeros((M, N))
-    chunk = max(M, 1024)
-    bank_start = 0
-    if initial_states is not None:
-        bank = np.asarray(initial_states, dtype=np.float64)
-        C = scenario.encounter_columns
-        if bank.shape != (n, N, C):
-            raise ValueError(f"initial_states must have shape {(n, N, C)}, got {bank.shape}")
-    else:
-        bank = encounters(scenario, seeds[:chunk])
-    next_ep = 0
+    bank = None if initial_states is None else np.asarray(initial_states, dtype=np.float64)
+    traj = out.traj
+    K = 0 if traj is None else traj.shape[0]
+    queue: list[tuple[np.ndarray, np.ndarray]] = []  # (episodes, their initial states)
+    queued = 0
 
-    def take(k: int) -> np.ndarray:
-        nonlocal bank, bank_start
-        if next_ep + k > bank_start + bank.shape[0]:
-            lo = next_ep
-            bank = encounters(scenario, seeds[lo : min(n, lo + max(k, chunk))])
-            bank_start = lo
-        return bank[next_ep - bank_start : next_ep - bank_start + k]
+    def take(k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Up to ``k`` next episodes and their initial states."""
+        nonlocal queued
+        while queued < k:
+            block = next_block()
+            if block is None:
+                break
+            lo, hi = block
+            states = bank[lo:hi] if bank is not None else encounters(scenario, seeds[lo:hi])
+            queue.append((np.arange(lo, hi, dtype=np.int64), states))
+            queued += hi - lo
+        eps = np.concatenate([q[0] for q in queue]) if queue else np.zeros(0, np.int64)
+        states = np.concatenate([q[1] for q in queue]) if len(queue) > 1 else (
+            queue[0][1] if queue else np.zeros((0,)))
+        queue.clear()
+        if eps.shape[0] > k:
+            queue.append((eps[k:], states[k:]))
+        queued = max(0, eps.shape[0] - k)
+        return eps[:k], states[:k]
 
     def record_rows(slots: np.ndarray, final: bool) -> None:
         if traj is None or slots.size == 0:
@@ -318,13 +390,14 @@ def run_batched(
             slots, eps, pos = slots[on], eps[on], st[on] // record_stride
         traj[eps, pos] = core.O[slots][:, :, _TRAJ_COLS]
 
-    idx = np.arange(M, dtype=np.int64)
     fin_buf = np.empty(M, dtype=np.int64)
-    core.reset(take(M), idx)
-    slot_ep[:] = np.arange(M)
-    next_ep = M
+    eps, states = take(M)
+    idx = np.arange(eps.shape[0], dtype=np.int64)
+    if idx.size:
+        core.reset(states, idx)
+    slot_ep[idx] = eps
     record_rows(idx, final=False)
-    n_live = M
+    n_live = int(idx.size)
     while n_live > 0:
         live = None if n_live == M else np.flatnonzero(slot_ep >= 0)
         for i, c in ctrl.items():
@@ -347,87 +420,23 @@ def run_batched(
             continue
         fin = fin.copy()
         record_rows(fin, final=True)
-        eps = slot_ep[fin]
-        outcome[eps] = core.status[fin]
-        steps_out[eps] = core.steps[fin]
-        acc[eps] = core.S[fin, :, A_PATH : A_T_END + 1]
+        done = slot_ep[fin]
+        out.outcome[done] = core.status[fin]
+        out.steps[done] = core.steps[fin]
+        out.acc[done] = core.S[fin, :, A_PATH : A_T_END + 1]
         if progress is not None:
             progress(int(fin.size))
-        k = min(int(fin.size), n - next_ep)
+        eps, states = take(int(fin.size))
+        k = int(eps.shape[0])
         if k > 0:
             new = fin[:k]
-            core.reset(take(k), new)
-            slot_ep[new] = np.arange(next_ep, next_ep + k)
-            next_ep += k
+            core.reset(states, new)
+            slot_ep[new] = eps
             record_rows(new, final=False)
         slot_ep[fin[k:]] = -1
         n_live = int(np.count_nonzero(slot_ep >= 0))
-    return EpisodeResults(
-        scenario, seeds, outcome, steps_out, acc, traj, record_stride,
-        wall_s=time.perf_counter() - t0, extra={"batch": batch},
-    )
 
 
-def run_reference(
-    scenario: Scenario,
-    seeds: np.ndarray | Sequence[int],
-    controllers: Mapping[int, Controller],
-    use_predict: bool = False,
-) -> EpisodeResults:
-    """The same episodes, one at a time, through ``acas_marl.parallel_env`` + ``ScriptedAgents``.
-
-    Scripted :class:`acas_marl.sim.policies.Policy` controllers are flown by
-    :class:`acas_marl.envs.wrappers.ScriptedAgents`; any other controller (an
-    :class:`SB3Controller`) is called once per step on the agent's observation from the env
-    (a batch of one), or, with
-    ``use_predict``, through ``model.predict(obs, deterministic=True)`` as a user would (about
-    five times slower). Outcomes and episode lengths come from the env's infos and its step
-    count; the accumulators from the env's own one-encounter core. Slow: for tests and
-    benchmarks.
-    """
-
-    t0 = time.perf_counter()
-    seeds = np.asarray(seeds, dtype=np.int64)
-    n = int(seeds.shape[0])
-    ctrl = all_controllers(scenario, controllers)
-    base = AcasParallelEnv(scenario)
-    names = base.possible_agents
-    scripted = {names[i]: c for i, c in ctrl.items() if isinstance(c, Policy)}
-    learned = {names[i]: c for i, c in ctrl.items() if not isinstance(c, Policy)}
-
-    def call(agent: str, obs: np.ndarray) -> np.ndarray:
-        c = learned[agent]
-        if use_predict and isinstance(c, SB3Controller):
-            return c.predict_one(obs)
-        _, info = base.policy_input(agent)
-        return np.asarray(c.act(obs[None], info), dtype=np.float64).reshape(1)
-
-    env = ScriptedAgents(base, policies=scripted)
-    N = len(names)
-    outcome = np.zeros((n, N), dtype=np.int8)
-    steps_out = np.zeros(n, dtype=np.int64)
-    acc = np.zeros((n, N, A_T_END + 1 - A_PATH))
-    for k, s in enumerate(seeds.tolist()):
-        obs, _ = env.reset(seed=int(s))
-        final: dict[str, int] = {}
-        n_steps = 0
-        while base.agents:
-            actions = {a: call(a, obs[a]) for a in env.agents}
-            obs, _, _, _, infos = env.step(actions)
-            n_steps += 1
-            for a, info in {**infos, **env.scripted_infos}.items():
-                if info["outcome"] is not None:
-                    final[a] = int(Outcome.from_label(info["outcome"]))
-        for i, a in enumerate(names):
-            outcome[k, i] = final.get(a, TIMEOUT)
-        steps_out[k] = n_steps
-        acc[k] = base.core.S[0, :, A_PATH : A_T_END + 1]
-    return EpisodeResults(
-        scenario, seeds, outcome, steps_out, acc, wall_s=time.perf_counter() - t0
-    )
-
-
-# --- summaries ----------------------------------------------------------------------------------
 def primary_aircraft(scenario: Scenario) -> int:
     """The aircraft whose outcome is the episode's outcome: the first learning one with a goal."""
     for i, ac in enumerate(scenario.aircraft):

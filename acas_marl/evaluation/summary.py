@@ -38,7 +38,9 @@ def smallest(values: np.ndarray, k: int) -> np.ndarray:
 
 
 def _describe(values: np.ndarray) -> dict[str, float | int | None]:
-    v = np.asarray(values, dtype=np.float64)
+    # one contiguous copy: a metric is a strided column of the accumulators, on which each
+    # reduction below runs several times slower (the same numbers either way)
+    v = np.ascontiguousarray(values, dtype=np.float64)
     finite = np.isfinite(v)
     if not finite.all():
         v = v[finite]
@@ -70,7 +72,7 @@ def summarize(res: EpisodeResults, worst: int = 10, alpha: float = 0.05) -> dict
     counts = {o.label: int(np.count_nonzero(out == o)) for o in FINAL}
     k_nmac = int(np.count_nonzero(res.nmac))
     k_own = counts[Outcome.COLLISION.label]  # the primary aircraft's NMACs
-    min_sep = res.metric("min_d_sep", i)
+    min_sep = np.ascontiguousarray(res.metric("min_d_sep", i))
     ds = d_safe(sc, i)
     k_los = int(np.count_nonzero(min_sep < ds))
     goal = out == GOAL

@@ -1,12 +1,14 @@
-"""Both cores: :func:`run_batched` over the seed bank split between forked worker processes.
+"""Both cores: :func:`run_batched`'s episodes shared between forked worker processes.
 
 The simulation core and the policy's forward pass each run on one thread; on a machine with
 ``W`` cores, :func:`run_parallel` forks ``W`` workers (POSIX ``fork``: the compiled kernels,
 the loaded policy and the drawn encounters are inherited, nothing is pickled or compiled
-again), gives worker ``w`` the ``w``-th contiguous shard of the seeds, and lets each write its
-episodes straight into output arrays in shared memory. An episode's result does not depend on
-which other encounters share its batch (tests/test_evaluation.py), so the merged results are the
-ones :func:`run_batched` gives in one process, array for array (tests/test_workers.py).
+again). The workers take the episodes in blocks from one counter in shared memory, each as it
+has room in its batch, so that a worker on a busier core flies fewer of them and both finish
+together, and each writes its episodes straight into output arrays in shared memory. An
+episode's result does not depend on which other encounters share its batch
+(tests/test_evaluation.py), so the merged results are the ones :func:`run_batched` gives in
+one process, array for array (tests/test_workers.py).
 
 Workers are used on Linux only (``fork`` is missing on Windows and unsafe with macOS's system
 frameworks); elsewhere, or where the run is too small to gain (fewer than two full batches), it
@@ -29,9 +31,14 @@ import numpy as np
 
 from acas_marl.evaluation.controllers import Controller
 from acas_marl.evaluation.engine import (
+    BLOCK,
+    BlockSource,
+    EpisodeArrays,
     EpisodeResults,
-    default_batch,
+    all_controllers,
+    check_run_args,
     encounters,
+    fly,
     run_batched,
     trajectory_shape,
 )
@@ -147,6 +154,11 @@ def run_parallel(
 ) -> EpisodeResults:
     """:func:`run_batched` on ``workers`` processes; the same arguments and the same results.
 
+    The workers take the episodes in blocks of :data:`acas_marl.evaluation.engine.BLOCK`
+    from one shared counter, each as soon as it has room in its batch, so that a worker on a
+    faster (or less busy) core flies more of them and both finish together; each draws the
+    encounters of its blocks unless ``initial_states`` are given.
+
     Args:
         workers: processes (default: :func:`default_workers`); 1 runs in this process.
         (the rest): as :func:`acas_marl.evaluation.engine.run_batched`.
@@ -159,39 +171,30 @@ def run_parallel(
     w = default_workers() if workers is None else int(workers)
     if w < 1:
         raise ValueError(f"workers must be >= 1, got {w}")
-    if batch is None:
-        batch = default_batch(scenario, controllers)
+    ctrl = all_controllers(scenario, controllers)
+    batch = check_run_args(scenario, n, ctrl, batch, record_stride, initial_states)
     w = min(w, max(1, n // max(batch, 1)))  # each worker at least one full batch
     if w == 1 or not _can_fork():
         return run_batched(scenario, seeds, controllers, batch=batch, record=record,
                            record_stride=record_stride, progress=progress,
                            initial_states=initial_states, rewards=rewards)
     t0 = time.perf_counter()
-    init = (encounters_parallel(scenario, seeds, w) if initial_states is None
-            else initial_states)
     N = len(scenario.aircraft)
-    out_outcome = _shared((n, N), np.int8)
-    out_steps = _shared((n,), np.int64)
-    out_acc = _shared((n, N, A_T_END + 1 - A_PATH), np.float64)
     tshape = trajectory_shape(scenario, n, record, record_stride)
-    out_traj = _shared(tshape, np.float32, np.nan) if tshape[0] else None
+    out = EpisodeArrays(
+        _shared((n, N), np.int8), _shared((n,), np.int64),
+        _shared((n, N, A_T_END + 1 - A_PATH), np.float64),
+        _shared(tshape, np.float32, np.nan) if tshape[0] else None,
+    )
     done = _shared((w,), np.int64)
-    shards = _shards(n, w)
+    next_block = _shared_blocks(n, min(batch, BLOCK))
 
     def work(k: int, lo: int, hi: int) -> None:
         def count(m: int) -> None:
             done[k] += m
 
-        res = run_batched(
-            scenario, seeds[lo:hi], controllers, batch=batch,
-            record=max(0, min(record, n) - lo), record_stride=record_stride,
-            progress=count, initial_states=init[lo:hi], rewards=rewards,
-        )
-        out_outcome[lo:hi] = res.outcome
-        out_steps[lo:hi] = res.steps
-        out_acc[lo:hi] = res.acc
-        if out_traj is not None and res.trajectories is not None:
-            out_traj[lo : lo + res.trajectories.shape[0]] = res.trajectories
+        fly(scenario, seeds, ctrl, batch, next_block, out, record_stride, count,
+            initial_states, rewards)
 
     reported = 0
 
@@ -199,13 +202,31 @@ def run_parallel(
         nonlocal reported
         reported = _report(done, reported, progress)
 
-    _forked(work, shards, "parallel evaluation", poll)
+    _forked(work, [(0, n)] * w, "parallel evaluation", poll)
     poll()
     return EpisodeResults(
-        scenario, seeds, np.array(out_outcome), np.array(out_steps), np.array(out_acc),
-        None if out_traj is None else np.array(out_traj), record_stride,
+        scenario, seeds, np.array(out.outcome), np.array(out.steps), np.array(out.acc),
+        None if out.traj is None else np.array(out.traj), record_stride,
         wall_s=time.perf_counter() - t0, extra={"batch": batch},
     )
+
+
+def _shared_blocks(n: int, size: int) -> BlockSource:
+    """Blocks of ``size`` of the episodes ``0 .. n - 1`` from a counter in shared memory that
+    forked processes take from under one lock: each block goes to exactly one of them."""
+    pos = _shared((1,), np.int64)
+    lock = mp.get_context("fork").Lock()
+
+    def take() -> tuple[int, int] | None:
+        with lock:
+            lo = int(pos[0])
+            if lo >= n:
+                return None
+            hi = min(n, lo + size)
+            pos[0] = hi
+        return lo, hi
+
+    return take
 
 
 def _report(done: np.ndarray, reported: int, progress: Callable[[int], None] | None) -> int:
