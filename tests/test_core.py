@@ -304,11 +304,15 @@ def test_relative_intruder_features_on_a_hand_built_geometry():
 
 @pytest.mark.parametrize("name", ["paper", "two_intruders", "cooperative_four", "authors_env"])
 def test_skipping_rewards_and_observations_changes_nothing_else(name: str) -> None:
-    """``Core(rewards=False, observe=...)``: every state, accumulator and raw output is the
-    full core's to the bit, except the reward fields (NaN) and the observations of aircraft
-    not observed (zeros); the observed aircraft's observations are the full core's."""
+    """``Core(rewards=False, observe=..., read=...)``: every state, accumulator and raw output
+    is the full core's to the bit, except the reward fields (NaN), the observations of aircraft
+    not observed (zeros) and the goal geometry of aircraft neither observed nor read (NaN);
+    the observed aircraft's observations are the full core's."""
     from acas_marl.sim.core import (
         A_RETURN,
+        O_D_DEV,
+        O_D_GOAL,
+        O_PHI_GOAL,
         O_R_CPA,
         O_R_DEV,
         O_R_DGOAL,
@@ -325,30 +329,39 @@ def test_skipping_rewards_and_observations_changes_nothing_else(name: str) -> No
     full = Core(sc, n)
     lean = Core(sc, n, rewards=False, observe=[0])
     bare = Core(sc, n, rewards=False, observe=())
+    blind = Core(sc, n, rewards=False, observe=(), read=())
     assert (full.observed, lean.observed, bare.observed) == (tuple(range(N)), (0,), ())
     rng = np.random.default_rng(5)
-    for c in (full, lean, bare):
+    cores = (full, lean, bare, blind)
+    for c in cores:
         c.reset(init)
+    has_goal = np.array([ac.goal is not None for ac in sc.aircraft])
+    goal_fields = [O_D_GOAL, O_D_DEV, O_PHI_GOAL]
     for k in range(300):
         a = rng.uniform(-1.1, 1.1, (n, N))
-        for c in (full, lean, bare):
+        for c in cores:
             c.step(a)
         if k % 9 == 0 and full.done.any():
             idx = np.flatnonzero(full.done)
-            for c in (full, lean, bare):
+            for c in cores:
                 c.reset(init[idx], idx)
         if k in (0, 77, 299):
-            for c in (lean, bare):
+            live = full.status == ACTIVE
+            for f in goal_fields:  # not computed for aircraft nobody reads
+                assert np.isnan(blind.O[:, has_goal, f][live[:, has_goal]]).all()
+                assert np.isfinite(bare.O[:, has_goal, f][live[:, has_goal]]).all()
+            for c in (lean, bare, blind):
                 keep = [f for f in range(full.S.shape[2]) if f != A_RETURN]
                 assert np.array_equal(c.S[:, :, keep], full.S[:, :, keep])
                 assert np.array_equal(c.status, full.status)
                 assert np.array_equal(c.steps, full.steps)
                 rew = [O_R_PHI, O_R_CPA, O_R_DEV, O_R_DGOAL, O_R_STEP, O_R_TERM, O_REWARD]
-                same = [f for f in range(full.O.shape[2]) if f not in rew]
+                skip = rew + (goal_fields if c is blind else [])
+                same = [f for f in range(full.O.shape[2]) if f not in skip]
                 assert np.array_equal(c.O[:, :, same], full.O[:, :, same])
                 assert np.isnan(c.O[:, :, O_REWARD][c.status == ACTIVE]).all()
             assert np.array_equal(lean.obs[:, 0], full.obs[:, 0])
-            assert not lean.obs[:, 1:].any() and not bare.obs.any()
+            assert not lean.obs[:, 1:].any() and not bare.obs.any() and not blind.obs.any()
     assert np.isfinite(full.S[:, :, A_RETURN]).all()
     assert np.isnan(lean.S[:, 0, A_RETURN]).all()
 
@@ -356,3 +369,5 @@ def test_skipping_rewards_and_observations_changes_nothing_else(name: str) -> No
 def test_observe_names_aircraft_that_exist() -> None:
     with pytest.raises(ValueError, match=r"observe: aircraft \[2\] not in 0..1"):
         Core(acas_marl.paper(), 4, observe=[0, 2])
+    with pytest.raises(ValueError, match=r"read: aircraft \[-1\] not in 0..1"):
+        Core(acas_marl.paper(), 4, read=[-1])

@@ -358,14 +358,18 @@ def test_summary_of_a_scenario_without_traffic_is_valid_json() -> None:
 
 
 def test_rewards_and_unread_observations_are_skipped_without_changing_results() -> None:
-    """The engine's default (no rewards; observations only where a controller reads them)
-    against rewards on and every aircraft observed: the same episodes, tracks and metrics to
+    """The engine's default (no rewards; observations only where a controller reads them, goal
+    geometry only where one reads them or its info) against rewards on and every aircraft
+    observed: the same episodes, tracks and metrics to
     the bit; only ``return`` is NaN, and NaN everywhere, so it cannot pass for a number."""
     from acas_marl.sim.core import ACCUMULATOR_FIELDS
-    from acas_marl.sim.policies import FlyToGoal
+    from acas_marl.sim.policies import FlyToGoal, StraightFlight
 
     class ReadsObs(FlyToGoal):
         uses_obs = True  # the same actions, but the core must write its observation
+
+    class ReadsInfo(StraightFlight):
+        uses_info = True  # the same actions, but the core must compute its goal geometry
 
     path = Path(pretrained.path())
     sc, _ = training_scenario(path)
@@ -375,7 +379,11 @@ def test_rewards_and_unread_observations_are_skipped_without_changing_results() 
     scripted: list[FlyToGoal] = [FlyToGoal(), ReadsObs()]
     for p in scripted:
         p.bind(sc.aircraft[0], sc)
-    for controllers, observed in ((ctrl, ctrl), ({0: scripted[0]}, {0: scripted[1]})):
+    straight: list[StraightFlight] = [StraightFlight(), ReadsInfo()]
+    for p in straight:
+        p.bind(sc.aircraft[0], sc)
+    for controllers, observed in ((ctrl, ctrl), ({0: scripted[0]}, {0: scripted[1]}),
+                                  ({0: straight[0]}, {0: straight[1]})):
         lean = run_batched(sc, seeds, controllers, batch=64, record=20)
         full = run_batched(sc, seeds, observed, batch=64, record=20, rewards=True)
         np.testing.assert_array_equal(lean.outcome, full.outcome)

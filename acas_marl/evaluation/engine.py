@@ -284,7 +284,9 @@ def run_batched(
 
     The core writes the observations of the aircraft whose controller reads them (a network;
     a scripted :class:`acas_marl.sim.policies.Policy` unless its ``uses_obs`` is False) and
-    of no other: outcomes, metrics and tracks are the same either way.
+    of no other, and the goal geometry (``info["d_goal"]`` ...) only of those aircraft and of
+    the ones whose controller reads its info: outcomes, metrics and tracks are the same
+    either way.
 
     Returns:
         The per-episode results, in the order of ``seeds``.
@@ -340,7 +342,8 @@ def fly(
     episodes share its batch, so any order of the blocks gives the same arrays."""
     N = len(scenario.aircraft)
     observe = [i for i, c in ctrl.items() if reads_obs(c)]
-    core = Core(scenario, M, rewards=rewards, observe=observe)
+    read = [i for i, c in ctrl.items() if getattr(c, "uses_info", True)]
+    core = Core(scenario, M, rewards=rewards, observe=observe, read=read)
     slot_ep = np.full(M, -1, dtype=np.int64)
     # one policy_input view dict per aircraft (views stay valid: the core updates in place)
     infos = [core.policy_input(i) for i in range(N)]

@@ -54,7 +54,10 @@ NS = 19
 P_V, P_AMAX, P_RCOL, P_HAS_GOAL, P_GX, P_GY, P_RGOAL, P_TEAM = range(8)
 #: 1: the aircraft's observation is written each step; 0: not (no policy reads it)
 P_OBSERVE = 8
-NP = 9
+#: 1: some policy reads the aircraft's goal geometry (d_goal, d_dev, phi_goal); 0: nobody
+#: does and, without rewards, it is not computed (NaN)
+P_READ = 9
+NP = 10
 
 # --- global parameters G[:] -------------------------------------------------------------------
 (
@@ -372,7 +375,11 @@ def _outputs(
             O[e, i, O_COST] = 1.0 if dmin[e, i] < d_safe else 0.0
             # goal geometry and step reward
             has_goal = P[i, P_HAS_GOAL] > 0.5
-            if has_goal:
+            if has_goal and not (rewards or P[i, P_READ] > 0.5 or P[i, P_OBSERVE] > 0.5):
+                # nobody reads it (the fly-to-goal baseline of an evaluation): not computed
+                d_goal = phi_goal = d_dev = math.nan
+                rphi = rcpa = rdev = rgoal = r_step = math.nan
+            elif has_goal:
                 d_goal, phi_goal, d_dev = goal_geometry(
                     S[e, i, S_X], S[e, i, S_Y], S[e, i, S_X0], S[e, i, S_Y0], P[i, P_GX], P[i, P_GY]
                 )
@@ -767,6 +774,7 @@ def pack(scenario: Scenario) -> _Packed:
             P[i, P_RGOAL] = ac.goal.radius
         P[i, P_TEAM] = 1.0 if (team and ac.control == "learn" and ac.goal is not None) else 0.0
         P[i, P_OBSERVE] = 1.0
+        P[i, P_READ] = 1.0
     r = sc.reward
     G = np.zeros(NG)
     G[G_DT] = sc.dt
@@ -814,6 +822,16 @@ class Core:
         steps: steps taken in each encounter's current episode.
         O: raw outputs of the last step or reset, shape (E, N, NO), fields ``OUTPUT_FIELDS``.
         obs: observations, shape (E, N, obs_dim), float32.
+
+    Args:
+        scenario: the scenario.
+        n_encounters: encounters stepped together (E).
+        rewards: compute the rewards (off: the reward outputs and ``return`` are NaN).
+        observe: the aircraft whose observations are written (default: all); the others'
+            rows of :attr:`obs` stay 0.
+        read: the aircraft whose goal geometry (``d_goal``, ``d_dev``, ``phi_goal``) some
+            policy reads (default: all). Without rewards, an aircraft in neither ``observe``
+            nor ``read`` does not compute it and those outputs are NaN; nothing else changes.
     """
 
     def __init__(
@@ -822,6 +840,7 @@ class Core:
         n_encounters: int = 1,
         rewards: bool = True,
         observe: Sequence[int] | None = None,
+        read: Sequence[int] | None = None,
     ) -> None:
         if n_encounters < 1:
             raise ValueError(f"n_encounters must be >= 1, got {n_encounters}")
@@ -831,13 +850,15 @@ class Core:
         self.G = packed.G
         E, N = n_encounters, len(scenario.aircraft)
         self.G[G_REWARDS] = 1.0 if rewards else 0.0
-        if observe is not None:
-            bad = [i for i in observe if not 0 <= int(i) < N]
+        for name, col, which in (("observe", P_OBSERVE, observe), ("read", P_READ, read)):
+            if which is None:
+                continue
+            bad = [i for i in which if not 0 <= int(i) < N]
             if bad:
-                raise ValueError(f"observe: aircraft {bad} not in 0..{N - 1}")
-            self.P[:, P_OBSERVE] = 0.0
-            for i in observe:
-                self.P[int(i), P_OBSERVE] = 1.0
+                raise ValueError(f"{name}: aircraft {bad} not in 0..{N - 1}")
+            self.P[:, col] = 0.0
+            for i in which:
+                self.P[int(i), col] = 1.0
         #: the aircraft whose observations :attr:`obs` holds (the others' rows stay 0)
         self.observed = tuple(int(i) for i in np.flatnonzero(self.P[:, P_OBSERVE] > 0.5))
         self.n_encounters = E
