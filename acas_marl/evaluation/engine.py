@@ -213,6 +213,22 @@ def _finished(status: np.ndarray, slot_ep: np.ndarray, out: np.ndarray) -> int:
     return n
 
 
+@njit(cache=True)
+def _collect(fin: np.ndarray, slot_ep: np.ndarray, status: np.ndarray, steps: np.ndarray,
+             S: np.ndarray, outcome: np.ndarray, steps_out: np.ndarray,
+             acc: np.ndarray) -> None:
+    """Copy the results of the finished slots ``fin`` to their episodes' rows of the outputs
+    (one pass instead of three fancy-indexed copies per step)."""
+    for r in range(fin.shape[0]):
+        e = fin[r]
+        k = slot_ep[e]
+        steps_out[k] = steps[e]
+        for i in range(status.shape[1]):
+            outcome[k, i] = status[e, i]
+            for f in range(acc.shape[2]):
+                acc[k, i, f] = S[e, i, A_PATH + f]
+
+
 #: Episodes a run takes at a time from its seed bank (drawing their encounters together).
 BLOCK = 1024
 
@@ -423,10 +439,7 @@ def fly(
             continue
         fin = fin.copy()
         record_rows(fin, final=True)
-        done = slot_ep[fin]
-        out.outcome[done] = core.status[fin]
-        out.steps[done] = core.steps[fin]
-        out.acc[done] = core.S[fin, :, A_PATH : A_T_END + 1]
+        _collect(fin, slot_ep, core.status, core.steps, core.S, out.outcome, out.steps, out.acc)
         if progress is not None:
             progress(int(fin.size))
         eps, states = take(int(fin.size))
