@@ -198,7 +198,7 @@ def _from_record(name: str, record: Mapping[str, Any], where: str) -> Scenario:
     env_kwargs = record.get("env_kwargs", hp.get("env_kwargs") if isinstance(hp, dict) else None)
     sc = apply_env_kwargs(sc, env_kwargs, where=f"env_kwargs recorded in {where}")
     encoding = record.get("heading_encoding")
-    if encoding in ("paper", "sincos") and encoding != sc.observation.heading_encoding:
+    if encoding in ("paper", "sincos", "ego") and encoding != sc.observation.heading_encoding:
         sc = sc.with_overrides(
             observation=dataclasses.replace(sc.observation, heading_encoding=encoding)
         )

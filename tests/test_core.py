@@ -253,6 +253,38 @@ def test_raw_sincos_observation_with_padding_and_an_aircraft_without_goal():
         obs, _, _, _, infos = env.step({a: np.array([0.5]) for a in env.agents})
 
 
+def test_ego_observation_is_the_goal_bearing_from_the_nose():
+    """heading_encoding: ego: no heading; the goal's bearing from the nose (sin, cos,
+    counter-clockwise) where sincos has psi and phi_goal; zeros for goal-less traffic; the
+    observation stays in its bounds and passes the PettingZoo and Gymnasium checks."""
+    from acas_marl.sim.observation import observation_bounds, observation_names
+    from acas_marl.sim.scenario import ObservationParams
+
+    sc = acas_marl.paper().with_overrides(observation=ObservationParams(
+        heading_encoding="ego", n_intruders=2, intruder_features="relative"))
+    names = observation_names(sc)
+    assert names[:5] == ("t", "d_dev", "d_goal", "sin_goal_bearing", "cos_goal_bearing")
+    assert len(names) == 5 + 2 * 8 and not any("psi" in n or "phi" in n for n in names)
+    env = acas_marl.parallel_env(sc)
+    low, high = observation_bounds(sc, 0)
+    obs, infos = env.reset(seed=4)
+    for _ in range(60):
+        for agent, o in obs.items():
+            got = dict(zip(names, o.tolist(), strict=True))
+            i = infos[agent]
+            if agent == "ownship":
+                b = math.radians(i["phi_goal"] - i["psi"])
+                assert (got["sin_goal_bearing"], got["cos_goal_bearing"]) == pytest.approx(
+                    (math.sin(b), math.cos(b)), abs=1e-5)
+                assert np.all(o >= low) and np.all(o <= high)
+            else:
+                assert (got["sin_goal_bearing"], got["cos_goal_bearing"]) == (0.0, 0.0)
+        obs, _, _, _, infos = env.step({a: np.array([0.4]) for a in env.agents})
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(acas_marl.parallel_env(sc), num_cycles=50)
+
+
 def test_relative_intruder_features_on_a_hand_built_geometry():
     """intruder_features: relative: after each triple, the intruder's bearing from the nose,
     its heading relative to the ownship's (sin, cos, counter-clockwise) and its speed; a

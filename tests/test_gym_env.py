@@ -35,7 +35,7 @@ def test_registered_and_gymnasium_checker_passes() -> None:
         check_env(env, skip_render_check=True)
 
 
-@pytest.mark.parametrize("encoding", ["paper", "sincos"])
+@pytest.mark.parametrize("encoding", ["paper", "sincos", "ego"])
 def test_sb3_checker_no_warnings(encoding: str) -> None:
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -43,7 +43,7 @@ def test_sb3_checker_no_warnings(encoding: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_check_env(env, warn=True)
-    assert env.observation_space.shape == ((8,) if encoding == "paper" else (10,))
+    assert env.observation_space.shape == ((10,) if encoding == "sincos" else (8,))
 
 
 def _rollout(env: gymnasium.Env, seed: int, steps: int) -> list[tuple]:

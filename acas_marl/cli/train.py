@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file (replication: the shipped policy's settings; fast: the same "
                              "result in about a minute; default: SB3's "
                              "defaults, as in the paper)")
-    parser.add_argument("--heading-encoding", choices=("paper", "sincos"), default=None,
+    parser.add_argument("--heading-encoding", choices=("paper", "sincos", "ego"), default=None,
                         help="observation heading encoding (default: the scenario's; the "
                              "paper's is psi/360)")
     parser.add_argument("--timeout", choices=TIMEOUT_MODES, default=None,

@@ -92,8 +92,10 @@ NP = 10
     G_INTR_REL,
     # 1: step rewards, terminal rewards and returns computed; 0: not (NaN)
     G_REWARDS,
-) = range(28)
-NG = 28
+    # observation.heading_encoding == "ego": no heading, the goal's bearing from the nose
+    G_EGO,
+) = range(29)
+NG = 29
 
 # --- outputs O[e, i, :]: raw SI values, the source of infos and metrics ------------------------
 (
@@ -270,6 +272,7 @@ def _outputs(
     d_sep_norm = D + 2.0 * vmax * T
     K = int(G[G_N_INTR])
     sincos = G[G_SINCOS] > 0.5
+    ego = G[G_EGO] > 0.5
     normalise = G[G_NORMALISE] > 0.5
     arctan = G[G_AC_ARCTAN] > 0.5
     look = G[G_AC_LOOK] > 0.5
@@ -416,7 +419,11 @@ def _outputs(
                 continue
             # observation (eq. 21, acas_marl.sim.observation), then K intruder triples
             OBS[e, i, 0] = t_obs / T if normalise else t_obs
-            k = _put_angle(OBS, e, i, 1, psi_deg, S[e, i, S_SIN], S[e, i, S_COS], sincos, normalise)
+            if ego:  # no heading: nothing in the observation depends on the frame
+                k = 1
+            else:
+                k = _put_angle(OBS, e, i, 1, psi_deg, S[e, i, S_SIN], S[e, i, S_COS], sincos,
+                               normalise)
             if has_goal:
                 OBS[e, i, k] = d_dev / (v * T) if normalise else d_dev
                 OBS[e, i, k + 1] = d_goal / S[e, i, S_DGOALMAX] if normalise else d_goal
@@ -424,14 +431,17 @@ def _outputs(
                 OBS[e, i, k] = 0.0
                 OBS[e, i, k + 1] = 0.0
             k += 2
-            if has_goal and sincos:
+            if has_goal and ego:  # the goal's bearing from the nose, counter-clockwise
+                rad = math.radians(phi_goal) - S[e, i, S_PSI]
+                k = _put_angle(OBS, e, i, k, 0.0, math.sin(rad), math.cos(rad), True, normalise)
+            elif has_goal and sincos:
                 rad = math.radians(phi_goal)
                 k = _put_angle(OBS, e, i, k, phi_goal, math.sin(rad), math.cos(rad), True,
                                normalise)
             elif has_goal:
                 k = _put_angle(OBS, e, i, k, phi_goal, 0.0, 0.0, False, normalise)
             else:  # no goal: zeros in either encoding
-                k = _put_angle(OBS, e, i, k, 0.0, 0.0, 0.0, sincos, False)
+                k = _put_angle(OBS, e, i, k, 0.0, 0.0, 0.0, sincos or ego, False)
             v_norm = v + vmax
             for m in range(K):
                 if m < n_int:
@@ -792,6 +802,7 @@ def pack(scenario: Scenario) -> _Packed:
     layout = ObservationLayout.of(sc)
     G[G_NORMALISE] = 1.0 if layout.normalise else 0.0
     G[G_SINCOS] = 1.0 if layout.sincos else 0.0
+    G[G_EGO] = 1.0 if layout.ego else 0.0
     G[G_N_INTR] = layout.n_intruders
     G[G_DIAG] = sc.length_scale
     G[G_VMAX] = sc.speed_scale

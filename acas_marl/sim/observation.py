@@ -12,7 +12,11 @@ close an intruder will pass and on which side, not from where it comes, which is
 paper's one encounter family and not for an intruder from any direction.
 
 With ``heading_encoding: sincos`` each angle is written as its sine and cosine instead of
-``angle / 360``, which jumps from 1 to 0 at East, where the paper's ownship flies. Intruders are
+``angle / 360``, which jumps from 1 to 0 at East, where the paper's ownship flies. With
+``heading_encoding: ego`` the heading is left out and the goal is given by its bearing from the
+aircraft's nose (sine and cosine, counter-clockwise): with ``intruder_features: relative`` no
+feature then depends on the direction the aircraft flies in, so one policy shared by aircraft
+flying North, East, South and West faces the same problem for each. Intruders are
 ordered by threat (closing ones first, each group nearest first); missing intruders are padded
 as far away, with a wide miss, diverging. :class:`ObservationLayout` is the one description the
 core writes by and the environments, docs and plots read.
@@ -32,6 +36,9 @@ PAPER_OWN: tuple[str, ...] = ("t", "psi", "d_dev", "d_goal", "phi_goal")
 SINCOS_OWN: tuple[str, ...] = (
     "t", "sin_psi", "cos_psi", "d_dev", "d_goal", "sin_phi_goal", "cos_phi_goal",
 )
+#: Own features of the ego-centric encoding (``heading_encoding: ego``), in order: no heading,
+#: and the goal's bearing from the aircraft's nose.
+EGO_OWN: tuple[str, ...] = ("t", "d_dev", "d_goal", "sin_goal_bearing", "cos_goal_bearing")
 #: Features of each observed intruder, in order.
 INTRUDER: tuple[str, ...] = ("d_sep", "d_cpa", "v_closing")
 #: Features of each observed intruder with ``intruder_features: relative``, in order.
@@ -65,6 +72,8 @@ class ObservationLayout:
 
     Attributes:
         sincos: angles as sin/cos pairs (``heading_encoding: sincos``) or ``angle / 360``.
+        ego: ``heading_encoding: ego``: no heading; the goal's bearing from the nose (sin,
+            cos) in place of phi_goal.
         normalise: features divided by their normalisers (the authors' scaling).
         n_intruders: intruders observed ``K``.
         relative: each intruder's bearing, relative heading and speed follow its triple
@@ -75,12 +84,13 @@ class ObservationLayout:
     normalise: bool
     n_intruders: int
     relative: bool = False
+    ego: bool = False
 
     @classmethod
     def of(cls, scenario: Scenario) -> ObservationLayout:
         ob = scenario.observation
         return cls(ob.heading_encoding == "sincos", bool(ob.normalise), int(ob.n_intruders),
-                   ob.intruder_features == "relative")
+                   ob.intruder_features == "relative", ob.heading_encoding == "ego")
 
     @property
     def intruder_names(self) -> tuple[str, ...]:
@@ -89,6 +99,8 @@ class ObservationLayout:
 
     @property
     def own_names(self) -> tuple[str, ...]:
+        if self.ego:
+            return EGO_OWN
         return SINCOS_OWN if self.sincos else PAPER_OWN
 
     @property
@@ -136,10 +148,15 @@ class ObservationLayout:
             else:
                 out.append(Feature(name, "deg", "360", 0.0, 1.0 if n else 360.0))
 
-        angle("psi")
+        if not self.ego:
+            angle("psi")
         out.append(Feature("d_dev", "m", "V T_episode", -1.0 if n else -v * T, 1.0 if n else v * T))
         out.append(Feature("d_goal", "m", "d_goal(0) + V T_episode", 0.0, 1.0 if n else d_goalmax))
-        angle("phi_goal")
+        if self.ego:
+            out.append(Feature("sin_goal_bearing", "1", "1", -1.0, 1.0))
+            out.append(Feature("cos_goal_bearing", "1", "1", -1.0, 1.0))
+        else:
+            angle("phi_goal")
         # the padding of a missing intruder is (1, 1, 1) normalised, (d_sep_norm, d_sep_norm,
         # V + V_max) raw, which a fixed scale can put beyond the physical extremes
         c = max(1.0, d_sep_true / D) if n else max(d_sep_true, d_sep_norm)

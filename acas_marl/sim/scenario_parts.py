@@ -18,7 +18,7 @@ from acas_marl.sim import limits as lim
 #: Standard gravity (m/s^2), used to express the paper's 4 g lateral-acceleration limit.
 G0 = lim.G0
 
-HeadingEncoding = Literal["paper", "sincos"]
+HeadingEncoding = Literal["paper", "sincos", "ego"]
 IntruderFeatures = Literal["paper", "relative"]
 RewardMode = Literal["independent", "shared"]
 
@@ -222,7 +222,10 @@ class ObservationParams:
     Attributes:
         normalise: scale features as the authors did (see the env docstring); raw SI otherwise.
         heading_encoding: ``"paper"`` (psi/360 and phi_goal/360, which jump at 0/360 deg) or
-            ``"sincos"`` (sin and cos of both angles: continuous).
+            ``"sincos"`` (sin and cos of both angles: continuous) or ``"ego"`` (no heading,
+            and the goal's bearing from the aircraft's nose as its sin and cos: the same
+            features for every direction of flight, for one policy shared by aircraft that
+            fly in different directions).
         n_intruders: K, the number of intruder triples (d_sep, d_cpa, v_closing) observed,
             ordered by threat and padded.
         intruder_features: ``"paper"`` (each intruder's d_sep, d_cpa and v_closing: how
