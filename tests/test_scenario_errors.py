@@ -248,7 +248,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "heading_encoding_typo",
         "  n_intruders: 1",
         "  n_intruders: 1\n  heading_encoding: sin_cos",
-        "{file}, line 22: observation.heading_encoding: expected one of paper, sincos, found "
+        "{file}, line 22: observation.heading_encoding: expected one of paper, sincos, ego, found "
         "'sin_cos'; did you mean 'sincos'?",
     ),
     (
