@@ -357,40 +357,34 @@ def fly(
     a faster worker flies more episodes). An episode's results do not depend on which
     episodes share its batch, so any order of the blocks gives the same arrays."""
     N = len(scenario.aircraft)
+    uses_info = {i: bool(getattr(c, "uses_info", True)) for i, c in ctrl.items()}
     observe = [i for i, c in ctrl.items() if reads_obs(c)]
-    read = [i for i, c in ctrl.items() if getattr(c, "uses_info", True)]
-    core = Core(scenario, M, rewards=rewards, observe=observe, read=read)
+    core = Core(scenario, M, rewards=rewards, observe=observe,
+                read=[i for i, u in uses_info.items() if u])
     slot_ep = np.full(M, -1, dtype=np.int64)
     # one policy_input view dict per aircraft (views stay valid: the core updates in place)
     infos = [core.policy_input(i) for i in range(N)]
-    uses_info = {i: bool(getattr(c, "uses_info", True)) for i, c in ctrl.items()}
     whole = {i: bool(getattr(c, "whole_batch", False)) for i, c in ctrl.items()}
     actions = np.zeros((M, N))
     bank = None if initial_states is None else np.asarray(initial_states, dtype=np.float64)
     traj = out.traj
     K = 0 if traj is None else traj.shape[0]
-    queue: list[tuple[np.ndarray, np.ndarray]] = []  # (episodes, their initial states)
-    queued = 0
+    # episodes taken from the source and not yet flown, with their initial states
+    pending = (np.zeros(0, np.int64), np.zeros((0, N, scenario.encounter_columns)))
 
     def take(k: int) -> tuple[np.ndarray, np.ndarray]:
         """Up to ``k`` next episodes and their initial states."""
-        nonlocal queued
-        while queued < k:
-            block = next_block()
-            if block is None:
-                break
+        nonlocal pending
+        eps, states = [pending[0]], [pending[1]]
+        have = eps[0].shape[0]
+        while have < k and (block := next_block()) is not None:
             lo, hi = block
-            states = bank[lo:hi] if bank is not None else encounters(scenario, seeds[lo:hi])
-            queue.append((np.arange(lo, hi, dtype=np.int64), states))
-            queued += hi - lo
-        eps = np.concatenate([q[0] for q in queue]) if queue else np.zeros(0, np.int64)
-        states = np.concatenate([q[1] for q in queue]) if len(queue) > 1 else (
-            queue[0][1] if queue else np.zeros((0,)))
-        queue.clear()
-        if eps.shape[0] > k:
-            queue.append((eps[k:], states[k:]))
-        queued = max(0, eps.shape[0] - k)
-        return eps[:k], states[:k]
+            eps.append(np.arange(lo, hi, dtype=np.int64))
+            states.append(bank[lo:hi] if bank is not None else encounters(scenario, seeds[lo:hi]))
+            have += hi - lo
+        e, s = (np.concatenate(eps), np.concatenate(states)) if len(eps) > 1 else pending
+        pending = (e[k:], s[k:])
+        return e[:k], s[:k]
 
     def record_rows(slots: np.ndarray, final: bool) -> None:
         if traj is None or slots.size == 0:
