@@ -146,16 +146,20 @@ def test_policy_files_are_found_and_checked(tmp_path: Path) -> None:
     assert load_mappo_controller(f).obs_dim == arch["obs_dim"] == 10
 
 
-def test_shipped_mappo_pair_brings_both_aircraft_home(capsys: pytest.CaptureFixture[str]) -> None:
-    """``acas-marl evaluate --policy mappo-pair`` on 200 encounters (the first 200 of the
-    2,000 of its record): every aircraft at its goal in at least 99 %, no NMAC; its record
-    lies beside it."""
+@pytest.mark.parametrize("name", ["mappo-pair", "mappo-four"])
+def test_shipped_mappo_policies_bring_every_aircraft_home(
+    name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``acas-marl evaluate --policy mappo-pair|mappo-four`` on 200 encounters (the first 200
+    of the 2,000 of its record): every aircraft at its goal in at least 99 %, no NMAC; its
+    record lies beside it."""
     from acas_marl import pretrained
 
-    assert "mappo-pair" in pretrained.available()
-    meta = pretrained.metadata("mappo-pair")
+    assert name in pretrained.available()
+    meta = pretrained.metadata(name)
     assert meta["algo"] == "mappo" and meta["hyperparams"]["critic_share_params"] is False
-    assert main(["evaluate", "--policy", "mappo-pair", "--episodes", "200", "--workers", "1",
+    assert meta["evaluation_2000"]["p_all_goal"] >= 0.99 and meta["evaluation_2000"]["nmac"] == 0
+    assert main(["evaluate", "--policy", name, "--episodes", "200", "--workers", "1",
                  "--no-progress"]) == 0
     out = capsys.readouterr().out
     line = next(s for s in out.splitlines() if "every aircraft at its goal" in s)
