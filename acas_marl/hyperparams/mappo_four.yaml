@@ -19,7 +19,7 @@ learning_rate: 3.0e-4
 gamma: 0.99
 gae_lambda: 0.95
 clip_epsilon: 0.2
-# with 0.0 (and 62 iterations) two of the four aircraft learned to give way and never got home
+# with 0.0, or with this bonus and sincos headings, seed 0 never had all four aircraft home
 entropy_coef: 0.01
 critic_coef: 1.0
 max_grad_norm: 0.5
