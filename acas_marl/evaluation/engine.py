@@ -262,12 +262,20 @@ class EpisodeArrays:
     traj: np.ndarray | None
 
     @classmethod
-    def empty(cls, scenario: Scenario, n: int, record: int, record_stride: int) -> EpisodeArrays:
+    def empty(cls, scenario: Scenario, n: int, record: int, record_stride: int,
+              alloc: Callable[[tuple[int, ...], Any, float], np.ndarray] | None = None,
+              ) -> EpisodeArrays:
+        """The arrays of ``n`` episodes recording the first ``record``, each made by
+        ``alloc(shape, dtype, fill)`` (default: :func:`numpy.full`; the workers pass their
+        shared-memory allocator)."""
+        if alloc is None:
+            def alloc(shape: tuple[int, ...], dtype: Any, fill: float) -> np.ndarray:
+                return np.full(shape, fill, dtype=dtype)
         N = len(scenario.aircraft)
         shape = trajectory_shape(scenario, n, record, record_stride)
-        return cls(np.zeros((n, N), dtype=np.int8), np.zeros(n, dtype=np.int64),
-                   np.zeros((n, N, A_T_END + 1 - A_PATH)),
-                   np.full(shape, np.nan, dtype=np.float32) if shape[0] else None)
+        return cls(alloc((n, N), np.int8, 0), alloc((n,), np.int64, 0),
+                   alloc((n, N, A_T_END + 1 - A_PATH), np.float64, 0),
+                   alloc(shape, np.float32, np.nan) if shape[0] else None)
 
 
 def run_batched(

@@ -40,9 +40,7 @@ from acas_marl.evaluation.engine import (
     encounters,
     fly,
     run_batched,
-    trajectory_shape,
 )
-from acas_marl.sim.core import A_PATH, A_T_END
 from acas_marl.sim.scenario import Scenario
 
 __all__ = ["default_workers", "encounters_parallel", "run_parallel"]
@@ -179,13 +177,7 @@ def run_parallel(
                            record_stride=record_stride, progress=progress,
                            initial_states=initial_states, rewards=rewards)
     t0 = time.perf_counter()
-    N = len(scenario.aircraft)
-    tshape = trajectory_shape(scenario, n, record, record_stride)
-    out = EpisodeArrays(
-        _shared((n, N), np.int8), _shared((n,), np.int64),
-        _shared((n, N, A_T_END + 1 - A_PATH), np.float64),
-        _shared(tshape, np.float32, np.nan) if tshape[0] else None,
-    )
+    out = EpisodeArrays.empty(scenario, n, record, record_stride, alloc=_shared)
     done = _shared((w,), np.int64)
     next_block = _shared_blocks(n, min(batch, BLOCK))
 
