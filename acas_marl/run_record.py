@@ -42,6 +42,7 @@ from acas_marl.sim.scenario_io import (
     resolve_scenario,
     save_scenario,
 )
+from acas_marl.sim.scenario_parse import HEADING_ENCODINGS
 from acas_marl.version import __version__
 
 CONFIG = "config.json"
@@ -198,7 +199,7 @@ def _from_record(name: str, record: Mapping[str, Any], where: str) -> Scenario:
     env_kwargs = record.get("env_kwargs", hp.get("env_kwargs") if isinstance(hp, dict) else None)
     sc = apply_env_kwargs(sc, env_kwargs, where=f"env_kwargs recorded in {where}")
     encoding = record.get("heading_encoding")
-    if encoding in ("paper", "sincos", "ego") and encoding != sc.observation.heading_encoding:
+    if encoding in HEADING_ENCODINGS and encoding != sc.observation.heading_encoding:
         sc = sc.with_overrides(
             observation=dataclasses.replace(sc.observation, heading_encoding=encoding)
         )

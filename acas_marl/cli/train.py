@@ -8,6 +8,7 @@ from pathlib import Path
 
 from acas_marl.envs.single_agent import ENV_ID
 from acas_marl.seeding import TRAIN_SEED_LIMIT
+from acas_marl.sim.scenario_parse import HEADING_ENCODINGS
 from acas_marl.training.hyperparams import (
     DEFAULT_CHECKPOINT_FREQ,
     PAPER_EVAL_EPISODES,
@@ -37,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file (replication: the shipped policy's settings; fast: the same "
                              "result in about a minute; default: SB3's "
                              "defaults, as in the paper)")
-    parser.add_argument("--heading-encoding", choices=("paper", "sincos", "ego"), default=None,
+    parser.add_argument("--heading-encoding", choices=HEADING_ENCODINGS, default=None,
                         help="observation heading encoding (default: the scenario's; the "
                              "paper's is psi/360)")
     parser.add_argument("--timeout", choices=TIMEOUT_MODES, default=None,
