@@ -317,7 +317,9 @@ def apply_policy_settings(scenario: Scenario, policy: PolicyRecord) -> tuple[Sce
 
     Raises:
         UserError: the scenario has more other aircraft than the policy observes (its
-            ``observation.n_intruders``): the policy would fly blind to some of them.
+            ``observation.n_intruders``) and the policy was trained with no more aircraft than
+            it observes: it would fly blind to some of them. A policy trained among more
+            aircraft than it observes (the K most threatening) may fly any number.
     """
     own = policy.scenario
     if own is None:
@@ -336,7 +338,9 @@ def flown_as(scenario: Scenario, own: Scenario, who: str,
     """
     k = own.observation.n_intruders
     m = len(scenario.aircraft) - 1
-    if m > k:
+    # a policy trained seeing every other aircraft would fly blind to the unobserved ones; one
+    # trained among more aircraft than it observes (the K most threatening) was not
+    if m > k and len(own.aircraft) - 1 <= k:
         raise UserError(
             f"{who} observes {k} intruder(s) (observation.n_intruders = {k} in "
             f"{source}), but scenario {scenario.name!r} has {m} other aircraft; "

@@ -71,6 +71,21 @@ def test_defaults_and_the_scenarios_as_trained() -> None:
         family_scenarios(sel, resolve_scenario("paper"))
 
 
+def test_a_policy_trained_among_more_aircraft_than_it_observes_flies_any_number() -> None:
+    """flown_as refuses a policy that saw every other aircraft it trained with on a scenario
+    with more, but not one trained observing the K most threatening of more aircraft."""
+    from acas_marl.run_record import flown_as
+
+    eight = resolve_scenario("cooperative_eight")
+    four = resolve_scenario("cooperative_four")  # K = 3, three others: saw them all
+    with pytest.raises(UserError, match=r"observes 3 intruder.*has 7 other aircraft"):
+        flown_as(eight, four, "policy 'four'", "four.yaml")
+    k3 = eight.with_overrides(observation=four.observation)  # K = 3 among seven others
+    sc, applied = flown_as(eight, k3, "policy 'eight-k3'", "eight-k3.yaml")
+    assert sc.observation.n_intruders == 3 and len(sc.aircraft) == 8
+    assert applied is not None and "n_intruders 7 -> 3" in applied
+
+
 def test_validation_seeds_are_nobody_elses() -> None:
     v = validation_seeds(3, 2000)
     assert v.size == 2000 and np.unique(v).size == 2000
