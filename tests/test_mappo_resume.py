@@ -189,3 +189,17 @@ def test_init_policy_starts_the_run_from_a_policy_file(tmp_path: Path) -> None:
     assert config["init_policy"] == f"{tmp_path}/init-s5.mappo.zip"
     assert main(["train", "--algo", "mappo", "--hyperparams", str(hp), "--steps", "128",
                  "--seed", "6", "--out", str(tmp_path / "run6")]) == 2  # no init-s6 file
+
+
+def test_the_best_policy_is_kept_safety_first() -> None:
+    """Every agent home first, then the fewest encounters with a collision, then the return:
+    of two evaluations with no encounter all home, the one without collisions is kept even
+    with a lower return."""
+    score = mappo_run.selection_score
+    safe = {"all_goal": 0.0, "any_collision": 0.0, "mean_return": 100.0}
+    risky = {"all_goal": 0.0, "any_collision": 0.01, "mean_return": 500.0}
+    home = {"all_goal": 0.5, "any_collision": 0.2, "mean_return": -50.0}
+    assert score(safe) > score(risky)
+    assert score(home) > score(safe)
+    # state.json's best record (iteration and the evaluation's keys) scores the same
+    assert score({"iteration": 5, **safe}) == score(safe)

@@ -33,6 +33,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +104,15 @@ def evaluate(trainer: MappoTrainer, episodes: int, **overrides: Any) -> dict[str
     return {"all_goal": float(np.mean((status == GOAL).all(1))),
             "any_collision": float(np.mean((status == COLLISION).any(1))),
             "mean_return": float(ret.mean())}
+
+
+def selection_score(ev: Mapping[str, float]) -> tuple[float, float, float]:
+    """What the best policy is kept by, compared as a tuple: the fraction of encounters with
+    every agent at its goal, then the fewest with a collision, then the mean return.
+
+    Computed from an evaluation's record (``state.json``'s ``best`` holds one), so a resumed
+    run compares its new evaluations with its best by the same rule."""
+    return (float(ev["all_goal"]), -float(ev["any_collision"]), float(ev["mean_return"]))
 
 
 def _atomic_policy(trainer: MappoTrainer, path: Path) -> None:
@@ -294,8 +304,9 @@ def _train(trainer: MappoTrainer, record: RunDirectory, state: dict[str, Any],
                 if new:
                     w.writerow(["iteration", "agent_steps", *ev])
                 w.writerow([s.iteration + 1, state["agent_steps"], *ev.values()])
-            score = [ev["all_goal"], ev["mean_return"]]
-            if state["best_score"] is None or score > state["best_score"]:
+            score = selection_score(ev)
+            best = state.get("best")
+            if best is None or score > selection_score(best):
                 state["best_score"] = score
                 _atomic_policy(trainer, record.file(BEST))
                 state["best"] = {"iteration": s.iteration + 1, **ev}
