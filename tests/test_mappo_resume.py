@@ -203,3 +203,39 @@ def test_the_best_policy_is_kept_safety_first() -> None:
     assert score(home) > score(safe)
     # state.json's best record (iteration and the evaluation's keys) scores the same
     assert score({"iteration": 5, **safe}) == score(safe)
+
+
+@pytest.mark.parametrize("name", ["mappo", "mappo_ghost", "mappo_curriculum", "mappo_four",
+                                  "mappo_eight"])
+def test_the_shipped_mappo_files_load(name: str) -> None:
+    """Each shipped MAPPO hyperparameter file gives a valid configuration and scenario."""
+    from acas_marl.sim.scenario_io import resolve_scenario
+    from acas_marl.training.mappo import config_from_mapping
+
+    hp = mappo_run.load_mappo_hyperparams(Path(name))
+    run = {k: hp.pop(k) for k in mappo_run.RUN_KEYS if k in hp}
+    config_from_mapping(hp)
+    resolve_scenario(run.get("scenario", "cooperative_pair"), run.get("env_kwargs") or {})
+
+
+def test_the_eight_starts_from_the_fours_actor(tmp_path: Path) -> None:
+    """mappo_eight.yaml's curriculum: its eight aircraft observe three intruders each, so the
+    shipped four's actor loads into it unchanged (the critic, over eight aircraft, does not)."""
+    from acas_marl import pretrained
+    from acas_marl.sim.scenario_io import resolve_scenario
+
+    hp = mappo_run.load_mappo_hyperparams(Path("mappo_eight"))
+    assert "{seed}" in hp["init_policy"]
+    sc = resolve_scenario(hp["scenario"], hp["env_kwargs"])
+    assert len(sc.aircraft) == 8 and sc.observation.n_intruders == 3
+    small = MappoConfig(num_envs=2, rollout_steps=4, iterations=1, epochs=1, minibatches=1,
+                        critic_share_params=False)
+    trainer = MappoTrainer(sc, small, seed=0)
+    critic_before = [p.clone() for p in trainer.critic.parameters()]
+    four = pretrained.path("mappo-four")
+    mappo_run.warm_start(trainer, four)
+    _, actor, _ = load_policy(four)
+    for a, b in zip(trainer.actor.parameters(), actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(trainer.critic.parameters(), critic_before, strict=True):
+        assert torch.equal(a, b)
