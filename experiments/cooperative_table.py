@@ -61,7 +61,25 @@ def load_row(method: str, seed: int | None, path: Path) -> Row:
         "extra_path_m": [a["extra_path_m"] for a in learners.values()],
         "max_offset_m": [a["max_offset_m"] for a in learners.values()],
         "min_d_sep_m": pa["min_d_sep_m"],
+        "training": training(s.get("policy_path")),
     }
+
+
+def training(policy_path: str | None) -> dict[str, float] | None:
+    """Agent steps and wall time of the run that wrote ``policy_path`` (its ``state.json``:
+    MAPPO / IPPO or SB3 runs), or None for a scripted policy or a file outside a run."""
+    if not policy_path:
+        return None
+    f = Path(policy_path).parent / "state.json"
+    try:
+        segments = json.loads(f.read_text())["segments"]
+        wall = sum(float(g["wall_time_s"]) for g in segments)
+        steps = sum(float(g["agent_steps"]) if "agent_steps" in g
+                    else float(g["end_timesteps"]) - float(g["start_timesteps"])
+                    for g in segments)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return {"agent_steps": steps, "wall_s": wall, "agent_steps_per_s": steps / wall}
 
 
 def _pct(p: float) -> str:
@@ -84,12 +102,20 @@ def _goals(goals: Sequence[int]) -> str:
     return " / ".join(str(g) for g in goals)
 
 
+def _training(t: dict[str, float] | None) -> str:
+    if t is None:
+        return "-"
+    return (f"{t['agent_steps'] / 1e6:.2f} M, {t['wall_s']:.0f} s "
+            f"({t['agent_steps_per_s']:,.0f})")
+
+
 def table(rows: Sequence[Row]) -> str:
     """The markdown table, one line per row, then one line per method with several seeds."""
     head = ("| method | seed | every aircraft at goal | P(NMAC) any pair | loss of separation "
             "| goals per aircraft | team extra path | extra path per aircraft | largest offset "
-            "per aircraft (who gives way) | min separation mean / p05 |")
-    out = [head, "|" + "---|" * 10]
+            "per aircraft (who gives way) | min separation mean / p05 | training: agent steps, "
+            "wall time (agent-steps/s) |")
+    out = [head, "|" + "---|" * 11]
     for r in rows:
         team = r["team_extra_path_m"]
         md = r["min_d_sep_m"]
@@ -99,7 +125,8 @@ def table(rows: Sequence[Row]) -> str:
             f"| {_rate(r['p_nmac'], r['p_nmac_ci95'])} "
             f"| {_rate(r['los_rate'], r['los_rate_ci95'])} | {_goals(r['goals'])} "
             f"| {'-' if team is None else f'{team:.1f} m'} | {_span(r['extra_path_m'])} "
-            f"| {_span(r['max_offset_m'])} | {md['mean']:.1f} / {md['p05']:.1f} m |")
+            f"| {_span(r['max_offset_m'])} | {md['mean']:.1f} / {md['p05']:.1f} m "
+            f"| {_training(r['training'])} |")
     return "\n".join(out)
 
 
