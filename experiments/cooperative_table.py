@@ -7,8 +7,8 @@ seed may be left out, ``METHOD=DIR``, for a scripted policy)::
         MAPPO:0=results/coop/four/mappo-s0 MAPPO:1=results/coop/four/mappo-s1 ... \
         MVP=results/coop/four/mvp --figure docs/figures/cooperative/four.png
 
-prints a markdown table (every aircraft at its goal, P(NMAC) of any pair and loss of
-separation with their 95 % Clopper-Pearson intervals, goals per aircraft, the team's and each
+prints a markdown table (every aircraft at its goal, P(NMAC) and loss of separation of any
+pair with their 95 % Clopper-Pearson intervals, goals per aircraft, the team's and each
 aircraft's extra path, the largest offset from the initial track per aircraft, the minimum
 separation) and one line per method with the spread over its seeds; ``--figure`` draws the
 two rates per method, one point per seed with its interval. Every evaluation must have flown
@@ -55,7 +55,7 @@ def load_row(method: str, seed: int | None, path: Path) -> Row:
         "dt": pa["dt"],
         "p_all_goal": pa["p_all_goal"], "p_all_goal_ci95": pa["p_all_goal_ci95"],
         "p_nmac": pa["p_nmac"], "p_nmac_ci95": pa["p_nmac_ci95"], "nmac": pa["nmac"],
-        "los_rate": s["policy"]["los_rate"], "los_rate_ci95": s["policy"]["los_rate_ci95"],
+        "los_rate": pa["p_los"], "los_rate_ci95": pa["p_los_ci95"],
         "goals": [a["outcomes"]["goal"] for a in learners.values()],
         "team_extra_path_m": pa["total_extra_path_m"],
         "extra_path_m": [a["extra_path_m"] for a in learners.values()],

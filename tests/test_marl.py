@@ -516,6 +516,17 @@ def test_per_aircraft_summary_hand_checked() -> None:
     assert s3["nmac"] == int(b.nmac.sum()) > 0
     assert s3["crr"] == 1.0 and s3["crr_ci95"][0] < 1.0 < s3["crr_ci95"][1]
     assert s3["p_nmac_ci95"][0] <= s3["p_nmac"] <= s3["p_nmac_ci95"][1]
+    # loss of separation of any pair: the crossing pair's, while a third aircraft (the primary,
+    # listed first) flies a short leg 60 m or more from their tracks and never loses it
+    three = Scenario(name="far_and_pair", aircraft=(
+        _learner("ownship_0", 9.6, 100.0, 60.0, 100.0), *(
+            dataclasses.replace(a, name=f"ownship_{k + 1}") for k, a in enumerate(pair.aircraft))),
+        observation=ObservationParams(n_intruders=2))
+    b3 = run_batched(three, seeds, baseline_controllers(three))
+    s4 = per_aircraft_summary(b3, b3)
+    assert s4["los"] == 20 and s4["p_los_ci95"][0] > 0.8
+    assert (b3.metric("min_d_sep", 0) > 60.0).all()  # the primary's own: no loss
+    assert "loss of separation, any pair" in format_per_aircraft(s4)
 
 
 def test_cli_train_and_evaluate_cooperative_pair(

@@ -5,8 +5,9 @@ same encounters (a policy and the both-straight baseline) into the multi-agent r
 
 * per encounter: P(NMAC) (some pair of aircraft closer than the sum of their collision radii)
   with its Clopper-Pearson interval, the collision risk ratio against both-straight with its
-  conditional-binomial interval, the share of encounters in which every aircraft with a goal
-  reached it, and the minimum separation (over the aircraft and the episode);
+  conditional-binomial interval, loss of separation of any pair (some aircraft closer to
+  another than its D_safe) with its interval, the share of encounters in which every aircraft
+  with a goal reached it, and the minimum separation (over the aircraft and the episode);
 * per aircraft: outcomes, P(goal) with its interval, extra path length and extra time over the
   straight line to the goal circle (aircraft that reached their goal), and how much it
   manoeuvred: the total heading change and the mean lateral acceleration ``|a_lat|``, from the
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from acas_marl.evaluation.engine import TRAJECTORY_FIELDS, encounters
+from acas_marl.evaluation.engine import TRAJECTORY_FIELDS, d_safe, encounters
 from acas_marl.evaluation.stats import clopper_pearson, rate_ratio_interval
 from acas_marl.sim.core import ACCUMULATOR_FIELDS, COLLISION, GOAL, TIMEOUT
 from acas_marl.sim.scenario import G0, Scenario
@@ -101,6 +102,11 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
     with_goal = [i for i, ac in enumerate(sc.aircraft) if ac.goal is not None]
     all_goal = np.all(policy.outcome[:, with_goal] == GOAL, axis=1)
     min_sep = policy.acc[:, :, _acc("min_d_sep")].min(axis=1)
+    # loss of separation of any pair: some aircraft closer to another than its D_safe
+    los = np.zeros(n, dtype=bool)
+    for i in range(len(sc.aircraft)):
+        los |= policy.metric("min_d_sep", i) < d_safe(sc, i)
+    k_los = int(los.sum())
     extra = np.full((n, len(sc.aircraft)), np.nan)
     dpsi = heading_change(policy)
     offset = max_offset(policy)
@@ -149,6 +155,9 @@ def per_aircraft_summary(policy: Any, baseline: Any) -> dict[str, Any]:
         "baseline_p_nmac_ci95": _ci(nmac_b, n),
         "crr": None if math.isnan(crr) else crr,
         "crr_ci95": [None if math.isinf(lo) else lo, None if math.isinf(hi) else hi],
+        "los": k_los,
+        "p_los": k_los / n,
+        "p_los_ci95": _ci(k_los, n),
         "p_all_goal": float(all_goal.mean()),
         "p_all_goal_ci95": _ci(int(all_goal.sum()), n),
         "total_extra_path_m": _mean(total),
@@ -187,6 +196,7 @@ def format_per_aircraft(s: Mapping[str, Any]) -> str:
         f"   (both straight: {pct_ci(s['baseline_p_nmac'], s['baseline_p_nmac_ci95'])})",
         f"  CRR vs both straight         {num(s['crr'], '.3f')} "
         f"[{num(s['crr_ci95'][0], '.3f')}, {'inf' if hi is None else format(hi, '.3f')}]",
+        f"  loss of separation, any pair {pct_ci(s['p_los'], s['p_los_ci95'])}",
         f"  every aircraft at its goal   {pct_ci(s['p_all_goal'], s['p_all_goal_ci95'])}",
         f"  total extra path (all goal)  {num(s['total_extra_path_m'])} m",
         f"  min separation mean / p05    {s['min_d_sep_m']['mean']:.1f} / "
