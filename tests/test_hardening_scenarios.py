@@ -158,6 +158,7 @@ def test_overflowing_choice_weights_are_refused() -> None:
         (lambda: apply_env_kwargs(paper(), {"dt": 50}, "hp.yaml: env_kwargs"),
          ("hp.yaml: env_kwargs", "dt")),
         (lambda: apply_env_kwargs(paper(), {"reward": {"r_goal": math.inf}}), ("r_goal",)),
+        (lambda: apply_env_kwargs(paper(), {"reward_mode": "team"}), ("reward_mode", "shared")),
     ],
 )
 def test_python_overrides_are_validated(make: Any, words: tuple[str, ...]) -> None:
@@ -173,6 +174,11 @@ def test_unknown_override_is_a_scenario_error_and_a_type_error() -> None:
 def test_overrides_that_fit_still_work() -> None:
     env = acas_marl.parallel_env(dt=0.05, max_cycles=40, observation={"heading_encoding": "sincos"})
     assert env.scenario.max_steps == 40 and env.scenario.observation.heading_encoding == "sincos"
+    # a hyperparameter file's env_kwargs may train a shared-reward scenario on own rewards,
+    # for SB3 as for MAPPO
+    four = apply_env_kwargs(acas_marl.load_scenario("cooperative_four"),
+                            {"reward_mode": "independent"})
+    assert four.reward_mode == "independent"
     env.reset(seed=0)
 
 

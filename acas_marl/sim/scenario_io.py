@@ -68,7 +68,7 @@ __all__ = [
 ]
 
 #: ``env_kwargs`` keys (hyperparameter files, policy records): scenario fields to override.
-ENV_KWARGS = ("observation", "reward", "dt", "t_episode", "max_cycles")
+ENV_KWARGS = ("observation", "reward", "dt", "t_episode", "max_cycles", "reward_mode")
 
 #: Package holding the shipped scenario files.
 SHIPPED_PACKAGE = "acas_marl.scenarios"

@@ -42,8 +42,6 @@ VEC_MODES = ("dummy", "batched")
 #: ``policy_kwargs`` keys accepted (plain values only).
 POLICY_KWARGS = ("net_arch", "activation_fn", "ortho_init", "log_std_init", "full_std",
                  "squash_output", "share_features_extractor")
-#: ``env_kwargs`` keys: scenario fields to override.
-ENV_KWARGS = ("observation", "reward", "dt", "t_episode", "max_cycles")
 
 
 
