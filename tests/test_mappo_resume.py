@@ -146,12 +146,12 @@ def test_policy_files_are_found_and_checked(tmp_path: Path) -> None:
     assert load_mappo_controller(f).obs_dim == arch["obs_dim"] == 10
 
 
-@pytest.mark.parametrize("name", ["mappo-pair", "mappo-four"])
+@pytest.mark.parametrize("name", ["mappo-pair", "mappo-four", "mappo-eight"])
 def test_shipped_mappo_policies_bring_every_aircraft_home(
     name: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """``acas-marl evaluate --policy mappo-pair|mappo-four`` on 200 encounters (the first 200
-    of the 2,000 of its record): every aircraft at its goal in at least 99 %, no NMAC; its
+    """``acas-marl evaluate --policy mappo-pair|mappo-four|mappo-eight`` on 200 encounters (the
+    first 200 of the 2,000 of its record): every aircraft at its goal in at least 99 %, no NMAC; its
     record lies beside it."""
     from acas_marl import pretrained
 

@@ -1,13 +1,17 @@
 # MAPPO for cooperative_eight, phase 2 of a four-to-eight curriculum (docs/cooperative.md,
-# "cooperative_eight"): mappo_four.yaml's settings on the eight, each aircraft observing the
-# three most threatening of its seven neighbours, the actor started from the run's own
-# cooperative_four policy. For seed S:
+# "cooperative_eight"): mappo_four.yaml's settings on the eight (own rewards, the frame-free
+# observation, the entropy bonus), each aircraft observing the three most threatening of its
+# seven neighbours, the actor started from the run's own cooperative_four policy. The
+# configuration of the shipped policy mappo-eight (seed 0). For seed S:
 #   acas-marl train --algo mappo --hyperparams mappo_four --seed S --out runs/four-sS
 #   acas-marl train --algo mappo --hyperparams mappo_eight --seed S --out runs/eight-sS
 scenario: cooperative_eight
 env_kwargs:
   # decide every 0.1 s (100-step episodes): gamma = 0.99 then spans the 10 s episode
   dt: 0.1
+  # each aircraft's own reward, as in mappo_four.yaml (with the team's mean, no seed of three
+  # brought every aircraft home: the aircraft learnt to keep away from each other)
+  reward_mode: independent
   # the four's frame-free observation and its size: the three most threatening intruders
   # (closing ones first, nearest first) of the seven, so the four's actor fits unchanged
   observation: {heading_encoding: ego, intruder_features: relative, n_intruders: 3}

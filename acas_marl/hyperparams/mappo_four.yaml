@@ -1,12 +1,16 @@
 # MAPPO for cooperative_four (acas-marl train --algo mappo --hyperparams mappo_four --seed S):
-# mappo.yaml's settings with two changes (docs/cooperative.md, "cooperative_four"): a
+# mappo.yaml's settings with three changes (docs/cooperative.md, "cooperative_four"): a
 # frame-free observation, so the shared actor faces the same problem for each of the four
-# aircraft, and an entropy bonus. The configuration of the shipped policy mappo-four:
+# aircraft, an entropy bonus, and each aircraft trained on its own reward. The configuration
+# of the shipped policy mappo-four:
 #   acas-marl train --algo mappo --hyperparams mappo_four --seed 0 --out runs/four-s0
 scenario: cooperative_four
 env_kwargs:
   # decide every 0.1 s (100-step episodes): gamma = 0.99 then spans the 10 s episode
   dt: 0.1
+  # each aircraft's own reward (the scenario's is the team's mean): with the shared reward two
+  # aircraft that give way are paid by the others' goals and learn to stay away (2 seeds of 5)
+  reward_mode: independent
   # no heading, the goal's bearing from the nose, intruders by bearing and relative heading:
   # nothing depends on the direction an aircraft flies in
   observation: {heading_encoding: ego, intruder_features: relative}

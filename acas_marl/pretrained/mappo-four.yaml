@@ -82,5 +82,5 @@ observation:
   speed_scale: null
   length_scale: null
   intruder_features: relative
-reward_mode: shared
+reward_mode: independent
 traffic_count: null
