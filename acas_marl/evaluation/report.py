@@ -73,7 +73,7 @@ def format_report(summary: Mapping[str, Any]) -> str:
     row("  95 % Clopper-Pearson", lambda s: _fmt_ci(*s["p_nmac_ci95"]))
     los = f"loss of separation (< {summary['d_safe']:.4g} m)"
     if n_aircraft > 2:  # the primary aircraft's; any pair's is in the per-aircraft table
-        los = f"loss of sep. of {primary} (< {summary['d_safe']:.4g} m)"
+        los = f"loss of sep., {primary} (< {summary['d_safe']:.4g} m)"
     row(los, lambda s: f"{100 * s['los_rate']:.4g} %")
     row("  95 % Clopper-Pearson", lambda s: _fmt_ci(*s["los_rate_ci95"]))
 
