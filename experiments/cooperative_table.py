@@ -44,25 +44,24 @@ def load_row(method: str, seed: int | None, path: Path) -> Row:
     try:
         s = json.loads(f.read_text())
         pa = s["per_aircraft"]
-    except (OSError, ValueError, KeyError) as exc:
-        raise SystemExit(f"cooperative_table: {f}: not a multi-aircraft evaluation ({exc})"
-                         ) from None
-    aircraft = pa["aircraft"]
-    learners = dict(aircraft)
-    return {
-        "method": method, "seed": seed, "dir": str(path), "policy": s.get("policy_name"),
-        "scenario": s["scenario"], "episodes": int(s["episodes"]), "eval_seed": s.get("seed"),
-        "dt": pa["dt"],
-        "p_all_goal": pa["p_all_goal"], "p_all_goal_ci95": pa["p_all_goal_ci95"],
-        "p_nmac": pa["p_nmac"], "p_nmac_ci95": pa["p_nmac_ci95"], "nmac": pa["nmac"],
-        "los_rate": pa["p_los"], "los_rate_ci95": pa["p_los_ci95"],
-        "goals": [a["outcomes"]["goal"] for a in learners.values()],
-        "team_extra_path_m": pa["total_extra_path_m"],
-        "extra_path_m": [a["extra_path_m"] for a in learners.values()],
-        "max_offset_m": [a["max_offset_m"] for a in learners.values()],
-        "min_d_sep_m": pa["min_d_sep_m"],
-        "training": training(s.get("policy_path")),
-    }
+        aircraft = pa["aircraft"].values()
+        return {
+            "method": method, "seed": seed, "dir": str(path), "policy": s.get("policy_name"),
+            "scenario": s["scenario"], "episodes": int(s["episodes"]),
+            "eval_seed": s.get("seed"), "dt": pa["dt"],
+            "p_all_goal": pa["p_all_goal"], "p_all_goal_ci95": pa["p_all_goal_ci95"],
+            "p_nmac": pa["p_nmac"], "p_nmac_ci95": pa["p_nmac_ci95"], "nmac": pa["nmac"],
+            "los_rate": pa["p_los"], "los_rate_ci95": pa["p_los_ci95"],
+            "goals": [a["outcomes"]["goal"] for a in aircraft],
+            "team_extra_path_m": pa["total_extra_path_m"],
+            "extra_path_m": [a["extra_path_m"] for a in aircraft],
+            "max_offset_m": [a["max_offset_m"] for a in aircraft],
+            "min_d_sep_m": pa["min_d_sep_m"],
+            "training": training(s.get("policy_path")),
+        }
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SystemExit(f"cooperative_table: {f}: not a multi-aircraft evaluation of this "
+                         f"version ({type(exc).__name__}: {exc})") from None
 
 
 def training(policy_path: str | None) -> dict[str, float] | None:
