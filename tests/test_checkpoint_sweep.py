@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import ModuleType
 
 import pytest
-
-_PATH = Path(__file__).resolve().parents[1] / "experiments" / "checkpoint_sweep.py"
+from conftest import load_experiment
 
 
 def _module() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("checkpoint_sweep", _PATH)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_experiment("checkpoint_sweep")
 
 
 def test_models_are_ordered_filtered_and_end_with_best_and_final(tmp_path: Path) -> None:

@@ -2,23 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
-from types import ModuleType
 
 import pytest
+from conftest import load_experiment
 
 from acas_marl.cli import main
-
-_PATH = Path(__file__).resolve().parents[1] / "experiments" / "cooperative_table.py"
-
-
-def _module() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("cooperative_table", _PATH)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _evaluate(policy: str, out: Path, episodes: int = 20) -> Path:
@@ -28,7 +17,7 @@ def _evaluate(policy: str, out: Path, episodes: int = 20) -> Path:
 
 
 def test_rows_spread_and_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    table = _module()
+    table = load_experiment("cooperative_table")
     mvp = _evaluate("mvp", tmp_path / "mvp")
     straight = _evaluate("baseline", tmp_path / "straight")
     capsys.readouterr()
