@@ -24,6 +24,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from acas_marl.evaluation.multi_agent import pct_ci
+
 Row = dict[str, Any]
 
 
@@ -85,10 +87,6 @@ def _pct(p: float) -> str:
     return f"{100 * p:.1f}"
 
 
-def _rate(p: float, ci: Sequence[float]) -> str:
-    return f"{_pct(p)} % [{_pct(ci[0])}, {_pct(ci[1])}]"
-
-
 def _span(xs: Sequence[float | None], unit: str = " m") -> str:
     v = [x for x in xs if x is not None and x == x]
     if not v:
@@ -120,9 +118,9 @@ def table(rows: Sequence[Row]) -> str:
         md = r["min_d_sep_m"]
         out.append(
             f"| {r['method']} | {'-' if r['seed'] is None else r['seed']} "
-            f"| {_rate(r['p_all_goal'], r['p_all_goal_ci95'])} "
-            f"| {_rate(r['p_nmac'], r['p_nmac_ci95'])} "
-            f"| {_rate(r['los_rate'], r['los_rate_ci95'])} | {_goals(r['goals'])} "
+            f"| {pct_ci(r['p_all_goal'], r['p_all_goal_ci95'])} "
+            f"| {pct_ci(r['p_nmac'], r['p_nmac_ci95'])} "
+            f"| {pct_ci(r['los_rate'], r['los_rate_ci95'])} | {_goals(r['goals'])} "
             f"| {'-' if team is None else f'{team:.1f} m'} | {_span(r['extra_path_m'])} "
             f"| {_span(r['max_offset_m'])} | {md['mean']:.1f} / {md['p05']:.1f} m "
             f"| {_training(r['training'])} |")

@@ -223,7 +223,7 @@ def run_mappo(args: argparse.Namespace) -> int:
     if init is not None:
         warm_start(trainer, Path(init))
     state: dict[str, Any] = {"iterations": 0, "agent_steps": 0, "best": None,
-                             "best_score": None, "segments": []}
+                             "segments": []}
     return _train(trainer, record, state, eval_every, eval_episodes)
 
 
@@ -307,7 +307,6 @@ def _train(trainer: MappoTrainer, record: RunDirectory, state: dict[str, Any],
             score = selection_score(ev)
             best = state.get("best")
             if best is None or score > selection_score(best):
-                state["best_score"] = score
                 _atomic_policy(trainer, record.file(BEST))
                 state["best"] = {"iteration": s.iteration + 1, **ev}
         save_checkpoint(trainer, record.file(CHECKPOINT))
