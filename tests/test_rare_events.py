@@ -17,8 +17,10 @@ from acas_marl.evaluation.importance import replicated_estimate, stratified_esti
 from acas_marl.evaluation.rare_events import (
     EncounterSpace,
     Estimate,
+    Sample,
     cross_entropy,
     estimate,
+    mixture_weights,
     r_nmac,
     simulator,
 )
@@ -127,6 +129,61 @@ def test_importance_sampling_covers_a_known_rare_probability() -> None:
     assert covered >= 4  # a 95 % interval; 5 runs
 
 
+def test_mixture_weights_are_the_balance_heuristic() -> None:
+    """p / sum_t (n_t / n) q_t over two stages, by hand, and unbiased for a known region."""
+    sp = EncounterSpace(paper())
+    nominal = sp.nominal()
+    q = nominal.widened(1.0)
+    q.mu, q.sigma, q.defensive = np.array([0.2, 0.6, 0.5]), np.array([0.05, 0.1, np.inf]), 0.1
+    rng = np.random.default_rng(0)
+    parts = []
+    for stage, (prop, n) in enumerate(((nominal, 30_000), (q, 90_000))):
+        u, k = prop.sample(rng, n)
+        parts.append(Sample(np.full(n, stage), u, k, sp.log_nominal(u, k),
+                            prop.log_density(u, k), np.zeros(n, bool), np.zeros(n),
+                            np.zeros((n, 2, 3))))
+    s = Sample.concat(parts)
+    w = mixture_weights(s, [nominal, q])
+    used = sp.used(s.k)
+    dens_q = np.ones(s.u.shape[0])
+    for j in (0, 1):  # q's adapted truncated normals, on the coordinates a row uses
+        a, b = (0 - q.mu[j]) / q.sigma[j], (1 - q.mu[j]) / q.sigma[j]
+        f = stats.truncnorm.pdf(s.u[:, j], a, b, loc=q.mu[j], scale=q.sigma[j])
+        dens_q *= np.where(used[:, j], f, 1.0)
+    q_mix = 0.1 + 0.9 * dens_q  # choices: q keeps the nominal weights
+    assert w == pytest.approx(1.0 / (0.25 * 1.0 + 0.75 * q_mix), rel=1e-9)
+    box = (s.u[:, 0] < 0.25) & (s.k[:, 0] == 0)  # nominal probability 0.25 * 0.5
+    y = w * box
+    assert abs(y.mean() - 0.125) < 4 * y.std() / math.sqrt(y.shape[0])
+
+
+def test_refinement_refits_on_every_failure_found() -> None:
+    """After the level is reached, ``refine`` widened stages, and the proposal is the fit of
+    every stage's failures with the balance-heuristic weights."""
+    sp = EncounterSpace(paper())
+    sim, _ = _toy(sp)
+    ce = cross_entropy(sp, sim, 19.2, np.random.default_rng(1), n_stage=1000, refine=2,
+                       spread=3.0)
+    assert ce.reached and ce.refined == 2
+    assert [h.get("refine", False) for h in ce.history][-3:] == [False, True, True]
+    assert ce.levels[-3:] == [19.2] * 3
+    stages = np.unique(ce.samples.stage)
+    assert len(ce.proposals) == stages.shape[0] == len(ce.history)
+    last = ce.proposals[-1]  # drawn from the previous fit, widened 3x
+    s = ce.samples
+    w = mixture_weights(s, ce.proposals)
+    m = s.nmac
+    ww = w[m] / w[m].sum()
+    for j in (0, 1):  # a0.psi and the NE traffic heading: every failure uses both
+        mean = float(np.sum(ww * s.u[m, j]))
+        assert ce.proposal.mu[j] == pytest.approx(mean)
+        assert ce.proposal.sigma[j] == pytest.approx(
+            math.sqrt(float(np.sum(ww * (s.u[m, j] - mean) ** 2))))
+        assert last.sigma[j] > 2.0 * ce.proposal.sigma[j]
+    with_none = cross_entropy(sp, sim, 19.2, np.random.default_rng(1), n_stage=1000)
+    assert with_none.refined == 0 and not any(h.get("refine") for h in with_none.history)
+
+
 def test_stratified_estimate_covers_the_known_probability() -> None:
     sp = EncounterSpace(paper())
     sim, p_true = _toy(sp)
@@ -156,13 +213,15 @@ def test_replicates_are_the_single_runs_and_their_t_interval() -> None:
 
 
 def test_estimate_of_the_straight_flight_baseline() -> None:
-    """P(NMAC) of straight flight on paper: 0.2299 (10^6 brute force, docs/rare_events.md)."""
+    """P(NMAC) of straight flight on paper: 0.2347 (234,741 of 10^6, se 4.2e-4: `acas-marl
+    evaluate --policy baseline --episodes 1000000 --seed 0`; the 0.2299 this test had came
+    from before NMAC was tested at any time within a step)."""
     sc = paper()
     sp = EncounterSpace(sc)
     sim = simulator(sc, baseline_controllers(sc))
     run = estimate(sp, sim, r_nmac(sc), 4000, np.random.default_rng(0))
     est = run.estimate
-    assert est.ci95[0] <= 0.2299 <= est.ci95[1]
+    assert est.ci95[0] <= 0.2347 <= est.ci95[1]
     assert est.ess_failures > 0.2 * est.failures
 
 
@@ -217,7 +276,17 @@ def test_estimate_cli_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         p += st["p_nominal"] * sum(float(r["weight"]) * int(r["nmac"]) for r in final) / len(
             final)
     assert p == pytest.approx(summary["estimate"]["p_nmac"], rel=1e-9)
+    assert summary["settings"] | {"stage_size": 0} == {
+        "method": "stratified", "stage_fraction": 0.5, "stage_size": 0, "rho": 0.1,
+        "defensive": 0.1, "spread": 1.5, "refine": 2, "refine_spread": 3.0}
+    # straight flight reaches the level at once: each stratum refines twice
+    assert all([h.get("refine", False) for h in st["ce_stages"]] == [False, True, True]
+               for st in summary["strata"])
     assert main(["estimate", "--policy", "baseline", "--budget", "50"]) == 2
+    for bad, what in ((["--refine", "-1"], "--refine must be >= 0"),
+                      (["--refine-spread", "0.5"], "--refine-spread must be >= 1")):
+        assert main(["estimate", "--policy", "baseline", *bad]) == 2
+        assert what in capsys.readouterr().err
 
 
 def test_estimate_cli_replicates(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

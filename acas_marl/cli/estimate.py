@@ -121,9 +121,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="episodes in all, CE stages included (default 100000)")
     parser.add_argument("--stage-fraction", type=float, default=0.5,
                         help="at most this share of the budget adapts the proposal (default 0.5)")
-    parser.add_argument("--spread", type=float, default=2.0,
+    parser.add_argument("--spread", type=float, default=1.5,
                         help="widen the final proposal's standard deviations by this factor "
-                             "(default 2)")
+                             "(default 1.5)")
+    parser.add_argument("--refine", type=int, default=2,
+                        help="CE stages after the NMAC level is reached, each refitting the "
+                             "proposal on every failure found so far (default 2; 0: keep the "
+                             "first fit that reaches it)")
+    parser.add_argument("--refine-spread", type=float, default=3.0,
+                        help="widen the proposal each refinement stage draws from by this "
+                             "factor, to find the rest of the failure set (default 3)")
     parser.add_argument("--stage-size", type=int, default=None,
                         help="episodes per CE stage (default: from the budget, 200 to 5000)")
     parser.add_argument("--rho", type=float, default=0.1,
@@ -158,6 +165,10 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--defensive must lie in (0, 1), got {args.defensive}")
     if not args.spread >= 1.0:
         raise UserError(f"--spread must be >= 1, got {args.spread}")
+    if not args.refine_spread >= 1.0:
+        raise UserError(f"--refine-spread must be >= 1, got {args.refine_spread}")
+    if args.refine < 0:
+        raise UserError(f"--refine must be >= 0, got {args.refine}")
     if args.stage_size is not None and args.stage_size < 10:
         raise UserError(f"--stage-size must be >= 10, got {args.stage_size}")
     if args.batch < 1:
@@ -184,7 +195,8 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     t0 = time.perf_counter()
     rng = np.random.default_rng(args.seed)
     kw = {"stage_fraction": args.stage_fraction, "n_stage": args.stage_size, "rho": args.rho,
-          "defensive": args.defensive, "spread": args.spread}
+          "defensive": args.defensive, "spread": args.spread, "refine": args.refine,
+          "refine_spread": args.refine_spread}
     if args.method == "subset":
         return _subset(args, flown, space, sim, out, t0)
     if args.replicates > 1:
@@ -232,7 +244,8 @@ def _replicated(args: argparse.Namespace, flown: Flown, space: EncounterSpace, s
         "method": "cross-entropy importance sampling (stratified), replicated",
         "scenario": flown.scenario.name, "scenario_arg": flown.scenario_arg,
         "applied_settings": flown.applied, "policy_name": flown.policy_name,
-        "seed": args.seed, "budget": args.budget, "replicates": args.replicates,
+        "seed": args.seed, "budget": args.budget, "settings": settings(args),
+        "replicates": args.replicates,
         "replicate_seeds": rep.seeds, "r_nmac": rep.threshold,
         "estimate": e.to_dict() | {"interval": f"t, {args.replicates - 1} degrees of freedom"},
         "p_nmac_ci95_normal_within": list(rep.normal_ci95),
@@ -330,8 +343,9 @@ def summarize_run(result: ImportanceRun | StratifiedRun, flown: Flown,
         "method": f"cross-entropy importance sampling ({args.method})",
         "scenario": flown.scenario.name, "scenario_arg": flown.scenario_arg,
         "applied_settings": flown.applied, "policy_name": flown.policy_name,
-        "seed": args.seed, "budget": args.budget, "episodes_total": total,
-        "episodes_ce": n_ce, "episodes_flown": n_flown, "r_nmac": result.threshold,
+        "seed": args.seed, "budget": args.budget, "settings": settings(args),
+        "episodes_total": total, "episodes_ce": n_ce, "episodes_flown": n_flown,
+        "r_nmac": result.threshold,
         "estimate": est.to_dict(),
         "crude_mc_equivalent_episodes": crude,
         "efficiency_vs_crude": None if crude is None else crude / n_flown,
@@ -342,6 +356,13 @@ def summarize_run(result: ImportanceRun | StratifiedRun, flown: Flown,
                                               if isinstance(result, StratifiedRun) else []),
         "wall_s": wall,
     }
+
+
+def settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The search's settings as run (the defaults filled in), for the summary."""
+    return {"method": args.method, "stage_fraction": args.stage_fraction,
+            "stage_size": args.stage_size, "rho": args.rho, "defensive": args.defensive,
+            "spread": args.spread, "refine": args.refine, "refine_spread": args.refine_spread}
 
 
 def warnings(est: Estimate, reached: bool) -> list[str]:

@@ -18,6 +18,7 @@ says how it works and when to trust it.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -34,8 +35,8 @@ from acas_marl.sim.core import COLLISION
 from acas_marl.sim.scenario import Scenario
 
 __all__ = ["CEResult", "Choice", "Coordinate", "EncounterSpace", "Estimate", "ImportanceRun",
-           "Proposal", "Sample", "Simulator", "cross_entropy", "draw", "estimate", "r_nmac",
-           "simulator"]
+           "Proposal", "Sample", "Simulator", "cross_entropy", "draw", "estimate",
+           "mixture_weights", "r_nmac", "simulator"]
 
 
 # --- simulation -----------------------------------------------------------------------------
@@ -105,19 +106,36 @@ def draw(space: EncounterSpace, prop: Proposal, sim: Simulator, rng: np.random.G
 
 @dataclass
 class CEResult:
-    """The cross-entropy stages: the final proposal, the levels and every episode flown."""
+    """The cross-entropy stages: the final proposal, the levels and every episode flown.
+
+    ``proposals[t]`` is the proposal stage t drew from (stage 0: the nominal distribution);
+    ``refined`` counts the stages drawn after the NMAC level was reached."""
 
     proposal: Proposal
     levels: list[float]
     samples: Sample
     reached: bool
     history: list[dict[str, Any]] = field(default_factory=list)
+    proposals: list[Proposal] = field(default_factory=list)
+    refined: int = 0
+
+
+def mixture_weights(samples: Sample, proposals: list[Proposal]) -> np.ndarray:
+    """Balance-heuristic (deterministic-mixture) weights ``p / sum_t (n_t / n) q_t`` of every
+    episode of ``samples``, stage t having drawn ``n_t`` of them from ``proposals[t]``: one
+    consistent weighting of all stages together, whichever stage drew an episode."""
+    counts = np.bincount(samples.stage, minlength=len(proposals)).astype(float)
+    keep = counts > 0
+    lq = np.stack([q.log_density(samples.u, samples.k)
+                   for q, kept in zip(proposals, keep, strict=True) if kept])
+    log_mix = np.logaddexp.reduce(lq + np.log(counts[keep] / counts.sum())[:, None], axis=0)
+    return np.exp(samples.log_p - log_mix)
 
 
 def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
                   rng: np.random.Generator, n_stage: int = 1000, rho: float = 0.1,
                   max_stages: int = 20, smoothing: float = 0.9,
-                  defensive: float = 0.1) -> CEResult:
+                  defensive: float = 0.1, refine: int = 0, spread: float = 1.0) -> CEResult:
     """Adapt the proposal towards ``score <= threshold`` (Rubinstein's multilevel CE).
 
     Stage t draws ``n_stage`` episodes from the current proposal; the level is the
@@ -126,17 +144,53 @@ def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
     the rest of the old). Once a stage has at least ``max(10, rho n_stage / 2)`` NMACs the
     level is ``threshold`` itself, the elite is the failures, and that fit ends the search
     (``reached``); otherwise it ends after ``max_stages``.
+
+    With ``refine > 0`` the level also counts as reached once the stages together have found
+    that many failures, and ``refine`` stages more (beyond ``max_stages`` if need be) follow:
+    each draws
+    from the current fit with its standard deviations widened by ``spread``; after it (and at
+    the stage that reaches the level) the proposal is refit on every failure found so far, all
+    stages together, with :func:`mixture_weights`. The fit
+    at the stage that first reaches the level only sees the part of the failure set its
+    proposal sampled, which is where the multilevel path arrived (on ``paper_psi4`` the narrow
+    tip of a wedge-shaped band whose mass lies elsewhere); the refinement lets it walk to the
+    rest of the set (docs/rare_events.md).
     """
     prop = space.nominal()
     parts: list[Sample] = []
+    proposals: list[Proposal] = []
     levels: list[float] = []
     history: list[dict[str, Any]] = []
     reached = False
+    refined = 0
     enough = max(10, int(rho * n_stage / 2))
-    for t in range(max_stages):
+    n_found = 0  # failures of every stage so far
+    for t in itertools.count():
+        if reached:
+            if refined >= refine:
+                break
+            prop = prop.widened(spread)
+            refined += 1
+        elif t >= max_stages:
+            break
         s = draw(space, prop, sim, rng, n_stage, t)
         parts.append(s)
+        proposals.append(prop)
         n_fail = int(s.nmac.sum())
+        n_found += n_fail
+        if reached or (refine > 0 and n_found >= enough):
+            # the level is reached (by this stage or with the earlier ones): refit on every
+            # failure so far, each stage's weighted as drawn from the mixture of all stages
+            reached = True
+            pooled = Sample.concat(parts)
+            levels.append(threshold)
+            history.append({"stage": t, "episodes": n_stage, "level_m": threshold,
+                            "nmac": n_fail, "elite": n_found, "refine": refined > 0})
+            w = mixture_weights(pooled, proposals)
+            prop = fit(prop, pooled.u[pooled.nmac], pooled.k[pooled.nmac],
+                       w[pooled.nmac], 1.0)
+            prop.defensive = defensive
+            continue
         if n_fail >= enough:
             gamma, elite = threshold, s.nmac
         else:
@@ -152,8 +206,7 @@ def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
         prop.defensive = defensive
         if n_fail >= enough:
             reached = True
-            break
-    return CEResult(prop, levels, Sample.concat(parts), reached, history)
+    return CEResult(prop, levels, Sample.concat(parts), reached, history, proposals, refined)
 
 
 # --- the estimate ---------------------------------------------------------------------------
@@ -230,13 +283,16 @@ class ImportanceRun:
 def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: int,
              rng: np.random.Generator, stage_fraction: float = 0.5, n_stage: int | None = None,
              rho: float = 0.1, defensive: float = 0.1, max_stages: int = 20,
-             spread: float = 2.0) -> ImportanceRun:
+             spread: float = 1.5, refine: int = 2,
+             refine_spread: float = 3.0) -> ImportanceRun:
     """CE adaptation with at most ``stage_fraction`` of ``budget`` episodes (stages of
     ``n_stage``, by default that share / 15, 200 to 2000), then importance sampling with the
     rest from the final proposal (a fresh sample: the estimate does not reuse the episodes
-    that chose the proposal, so it is unbiased whatever they were). ``spread`` widens the
-    final proposal's standard deviations, so it also covers the tails of a failure region that
-    the elite's moments describe too narrowly (a curved band)."""
+    that chose the proposal, so it is unbiased whatever they were). ``refine`` stages more
+    follow a reached NMAC level, out of the final sample's share (:func:`cross_entropy`), each
+    drawn with the standard deviations widened by ``refine_spread``. ``spread`` widens the
+    final proposal's, so it also covers the tails of a failure region that the elite's moments
+    describe too narrowly (a curved band)."""
     if budget < 100:
         raise ValueError(f"budget must be >= 100 episodes, got {budget}")
     if n_stage is None:  # at most the CE share itself (a small budget: one stage of it)
@@ -246,10 +302,12 @@ def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: in
     if budget - n_stage < 1:
         raise ValueError(f"budget {budget} leaves no final sample after a CE stage of "
                          f"{n_stage} episodes")
+    # the refinement stages come out of the final sample's share, which keeps >= one stage
+    refine = max(0, min(refine, (budget - stages * n_stage) // n_stage - 1))
     ce = cross_entropy(space, sim, threshold, rng, n_stage=n_stage, rho=rho,
-                       max_stages=stages, defensive=defensive)
+                       max_stages=stages, defensive=defensive, refine=refine,
+                       spread=refine_spread)
     n_final = budget - ce.samples.stage.shape[0]
-    if spread != 1.0:
-        ce.proposal.sigma = ce.proposal.sigma * spread
+    ce.proposal = ce.proposal.widened(spread)
     final = draw(space, ce.proposal, sim, rng, n_final, -1)
     return ImportanceRun(ce, final, Estimate.of(final), threshold)

@@ -371,6 +371,11 @@ class Proposal:
             return la
         return np.logaddexp(math.log(self.defensive) + ln, math.log1p(-self.defensive) + la)
 
+    def widened(self, factor: float) -> Proposal:
+        """The same proposal with every adapted standard deviation times ``factor``."""
+        return Proposal(self.mu.copy(), self.sigma * factor, [p.copy() for p in self.probs],
+                        self.defensive, self.space)
+
     def describe(self) -> dict[str, Any]:
         sp = self.space
         return {
