@@ -1,4 +1,4 @@
-"""Encounters per second of the scripted avoiders in the batched engine, against straight flight.
+"""Encounters per second of the scripted avoiders in the batched engine, against the baselines.
 
     python benchmarks/bench_avoiders.py                       # paper, random_encounters; 5 repeats
     python benchmarks/bench_avoiders.py --scenarios head_on --episodes 10000 --repeats 3
@@ -7,15 +7,18 @@
     python benchmarks/bench_avoiders.py --period 0.1          # avoiders deciding every 0.1 s
 
 Each repeat flies the same encounters (``eval_seeds(0, episodes)``, drawn once) with
-``acas_marl.evaluation.run_batched`` (``--batch`` at once) for the baseline (every learning
-aircraft flies straight) and then for each avoider, back to back, so that the ratio of a repeat
-compares runs made under the same load; the table gives the median encounters/s, the median
-ratio of the repeats and its spread. Compilation is done before the first repeat (numba's
-cache). Target (issue 12): every avoider at least 25 % of the baseline's encounters/s. An
-avoider's encounters last longer than the baseline's where the baseline collides (an NMAC ends
-an episode), so the ratio also counts that work. ``--clock cpu`` times with
-``time.thread_time`` (the engine and its kernels run in this one thread): on a machine shared
-with other jobs it counts this run's own work, not the waits for a core. ``--period P`` flies
+``acas_marl.evaluation.run_batched`` (``--batch`` at once) for the two baselines (straight
+flight: every learning aircraft flies straight, the evaluation's baseline; ``fly_to_goal``:
+each steers to its goal, the scripted policy of that name) and then for each avoider, back to
+back, so that the ratio of a repeat compares runs made under the same load; the table gives
+the median encounters/s, the median ratio of the repeats to each baseline and its spread.
+Compilation is done before the first repeat (numba's cache). Target (issue 12): every avoider
+at least 25 % of the fly-to-goal baseline's encounters/s (``--baseline``: which one the exit
+status checks; both are printed). An avoider's encounters last longer than the baselines'
+where they collide (an NMAC ends an episode), so the ratio also counts that work.
+``--clock cpu`` times with ``time.thread_time`` (the engine and its kernels run in this one
+thread): on a machine shared with other jobs it counts this run's own work, not the waits for
+a core. ``--period P`` flies
 the avoiders with a decision period of P seconds (``MVP(period=P)`` etc.; default: every step,
 as the CLI flies them).
 """
@@ -46,6 +49,7 @@ from acas_marl.sim.core import Core
 from acas_marl.sim.scenario_io import resolve_scenario
 
 AVOIDERS = ("mvp", "vo", "mdp")
+BASELINES = ("fly_to_goal", "straight")
 TARGET = 0.25
 
 
@@ -54,9 +58,7 @@ class Row:
     scenario: str
     policy: str
     enc_s: float  # median encounters/s
-    ratio: float  # median of the repeats' ratios to straight flight
-    lo: float
-    hi: float
+    ratio: dict[str, tuple[float, float, float]]  # per baseline: median, min, max of repeats
     steps: float  # mean steps per encounter
 
 
@@ -71,7 +73,8 @@ def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
     sc = resolve_scenario(scenario)
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
-    ctrls = {"straight": baseline_controllers(sc)}
+    ctrls = {"straight": baseline_controllers(sc), "fly_to_goal": scripted_controllers(
+        sc, "fly_to_goal")}
     ctrls.update({n: scripted_controllers(sc, n, period=period) for n in names})
     for c in ctrls.values():  # compile (or load from numba's cache), build MDP tables
         run_batched(sc, seeds[:64], c, batch=batch, initial_states=init[:64])
@@ -83,12 +86,13 @@ def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
             r = run_batched(sc, seeds, c, batch=batch, initial_states=init)
             rates[k].append(episodes / (now() - t0))
             steps[k] = float(r.steps.mean())
-    base = rates["straight"]
     rows = []
     for k, v in rates.items():
-        ratios = [a / b for a, b in zip(v, base, strict=True)]
-        rows.append(Row(scenario, k, statistics.median(v), statistics.median(ratios),
-                        min(ratios), max(ratios), steps[k]))
+        ratio = {}
+        for b in BASELINES:
+            rs = [x / y for x, y in zip(v, rates[b], strict=True)]
+            ratio[b] = (statistics.median(rs), min(rs), max(rs))
+        rows.append(Row(scenario, k, statistics.median(v), ratio, steps[k]))
     return rows
 
 
@@ -100,7 +104,8 @@ def breakdown(scenario: str, episodes: int, batch: int | None,
     sc = resolve_scenario(scenario)
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
-    ctrls = {"straight": baseline_controllers(sc)}
+    ctrls = {"straight": baseline_controllers(sc), "fly_to_goal": scripted_controllers(
+        sc, "fly_to_goal")}
     ctrls.update({n: scripted_controllers(sc, n, period=period) for n in names})
     spent = {"act": 0.0, "step": 0.0}
 
@@ -138,15 +143,21 @@ def breakdown(scenario: str, episodes: int, batch: int | None,
 
 def table(rows: Sequence[Row]) -> str:
     out = ["| scenario | policy | encounters/s (median) | mean steps per encounter | "
+           "ratio to fly_to_goal (median, spread) | >= 25 % | "
            "ratio to straight flight (median, spread) | >= 25 % | "
            "per encounter-step: ratio to straight flight |",
-           "|---|---|---:|---:|---:|---|---:|"]
+           "|---|---|---:|---:|---:|---|---:|---|---:|"]
     base = {r.scenario: r.steps for r in rows if r.policy == "straight"}
     for r in rows:
-        ok = "" if r.policy == "straight" else ("met" if r.ratio >= TARGET else "NOT met")
-        per_step = r.ratio * r.steps / base[r.scenario] if base.get(r.scenario) else float("nan")
+        cells = []
+        for b in BASELINES:
+            med, lo, hi = r.ratio[b]
+            ok = "" if r.policy in BASELINES else ("met" if med >= TARGET else "NOT met")
+            cells.append(f"{med:.2f} ({lo:.2f}-{hi:.2f}) | {ok}")
+        med = r.ratio["straight"][0]
+        per_step = med * r.steps / base[r.scenario] if base.get(r.scenario) else float("nan")
         out.append(f"| {r.scenario} | {r.policy} | {r.enc_s:,.0f} | {r.steps:.0f} | "
-                   f"{r.ratio:.2f} ({r.lo:.2f}-{r.hi:.2f}) | {ok} | {per_step:.2f} |")
+                   f"{' | '.join(cells)} | {per_step:.2f} |")
     return "\n".join(out)
 
 
@@ -163,6 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="wall time, or this thread's CPU time (a shared machine)")
     ap.add_argument("--period", type=float, default=None,
                     help="the avoiders' decision period (s; default: every step)")
+    ap.add_argument("--baseline", choices=BASELINES, default="fly_to_goal",
+                    help="the baseline whose 25 %% the exit status checks (default "
+                         "fly_to_goal, issue 12's; both ratios are printed)")
     ap.add_argument("--breakdown", action="store_true",
                     help="one more run per policy: CPU time in act, Core.step and the rest")
     args = ap.parse_args(argv)
@@ -183,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.breakdown:
         for s in args.scenarios:
             print("\n" + breakdown(s, args.episodes, args.batch, period=args.period))
-    bad = [r for r in rows if r.policy != "straight" and r.ratio < TARGET]
+    bad = [r for r in rows if r.policy not in BASELINES and r.ratio[args.baseline][0] < TARGET]
     return 1 if bad and not args.quick else 0
 
 

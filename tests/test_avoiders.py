@@ -317,7 +317,8 @@ def test_benchmark_runs(capsys: pytest.CaptureFixture[str],
     spec.loader.exec_module(module)
     assert module.main(["--quick", "--scenarios", "head_on"]) == 0
     out = capsys.readouterr().out
-    assert "| head_on | mdp |" in out
+    assert "| head_on | mdp |" in out and "| head_on | fly_to_goal |" in out
+    assert "ratio to fly_to_goal" in out and "ratio to straight flight" in out
     assert module.main(["--quick", "--scenarios", "head_on", "--clock", "cpu",
                         "--breakdown"]) == 0
     out = capsys.readouterr().out
