@@ -25,6 +25,7 @@ from acas_marl.evaluation.rare_events import (
     simulator,
 )
 from acas_marl.evaluation.reference import run_reference
+from acas_marl.evaluation.space import fit
 from acas_marl.evaluation.stress import find_failures, replay_scenario
 from acas_marl.evaluation.workers import run_parallel
 from acas_marl.sim.core import COLLISION
@@ -182,6 +183,46 @@ def test_refinement_refits_on_every_failure_found() -> None:
         assert last.sigma[j] > 2.0 * ce.proposal.sigma[j]
     with_none = cross_entropy(sp, sim, 19.2, np.random.default_rng(1), n_stage=1000)
     assert with_none.refined == 0 and not any(h.get("refine") for h in with_none.history)
+    # without refinement the search ends with the smoothed fit of the last stage's failures
+    last = with_none.samples.stage == with_none.samples.stage.max()
+    s = Sample.concat([with_none.samples])
+    m = last & s.nmac
+    expect = fit(with_none.proposals[-1], s.u[m], s.k[m], s.weight[m], 0.9)
+    assert np.allclose(with_none.proposal.mu, expect.mu)
+    assert np.allclose(with_none.proposal.sigma, expect.sigma)
+
+
+def test_the_level_is_reached_by_the_stages_together() -> None:
+    """With refinement, failures found by all stages so far count towards reaching the
+    level; without, one stage must find them all."""
+    sp = EncounterSpace(paper())
+
+    def sim(init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # 3 %: offset < -2.82 deg
+        off = (init[:, 0, 2] + 180.0) % 360.0 - 180.0
+        return off < -2.82, 19.2 + (off + 2.82).clip(0.0) + 1e-9 * np.arange(init.shape[0])
+
+    kw = {"n_stage": 1000, "rho": 0.5, "max_stages": 20}
+    enough = 250  # max(10, rho n_stage / 2)
+    ce = cross_entropy(sp, sim, 19.2, np.random.default_rng(0), refine=1, spread=3.0, **kw)
+    first = next(t for t, h in enumerate(ce.history) if h["level_m"] == 19.2)
+    found = [h["nmac"] for h in ce.history]
+    assert found[first] < enough <= sum(found[: first + 1]) == ce.history[first]["elite"]
+    alone = cross_entropy(sp, sim, 19.2, np.random.default_rng(0), **kw)
+    assert alone.history[first]["level_m"] > 19.2  # the same stage: not reached by itself
+
+
+def test_the_budget_decides_the_refinement_stages() -> None:
+    """Refinement stages come out of the final sample's share, which keeps at least one
+    stage's episodes; the total is the budget."""
+    sc = paper()
+    sp = EncounterSpace(sc)
+    sim = simulator(sc, baseline_controllers(sc), workers=1)
+    for budget, room in ((600, 1), (1000, 2), (399, 0)):
+        run = estimate(sp, sim, r_nmac(sc), budget, np.random.default_rng(0))
+        n_ce = run.ce.samples.stage.shape[0]
+        assert run.refine_room == room and run.ce.refined == room
+        assert n_ce + run.final.stage.shape[0] == budget
+        assert run.final.stage.shape[0] >= run.ce.history[0]["episodes"]
 
 
 def test_stratified_estimate_covers_the_known_probability() -> None:
@@ -276,13 +317,22 @@ def test_estimate_cli_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         p += st["p_nominal"] * sum(float(r["weight"]) * int(r["nmac"]) for r in final) / len(
             final)
     assert p == pytest.approx(summary["estimate"]["p_nmac"], rel=1e-9)
-    assert summary["settings"] | {"stage_size": 0} == {
-        "method": "stratified", "stage_fraction": 0.5, "stage_size": 0, "rho": 0.1,
+    assert summary["settings"] == {
+        "method": "stratified", "stage_fraction": 0.5, "stage_size": None, "rho": 0.1,
         "defensive": 0.1, "spread": 1.5, "refine": 2, "refine_spread": 3.0}
     # straight flight reaches the level at once: each stratum refines twice
-    assert all([h.get("refine", False) for h in st["ce_stages"]] == [False, True, True]
-               for st in summary["strata"])
+    for st in summary["strata"]:
+        assert [h.get("refine", False) for h in st["ce_stages"]] == [False, True, True]
+        assert st["ce_refinement_stages"] == st["refine_room"] == 2
+        assert st["ce_stage_size"] == 200
+    assert not any("refinement stages" in w for w in summary["warnings"])
     assert main(["estimate", "--policy", "baseline", "--budget", "50"]) == 2
+    small = tmp_path / "small"
+    assert main(["estimate", "--policy", "baseline", "--budget", "800", "--out",
+                 str(small)]) == 0
+    warned = json.loads((small / "summary.json").read_text())["warnings"]
+    assert ("the budget leaves room for 0 of the --refine 2 refinement stages (each search "
+            "needs 3 stages beyond its CE share): raise --budget") in warned
     for bad, what in ((["--refine", "-1"], "--refine must be >= 0"),
                       (["--refine-spread", "0.5"], "--refine-spread must be >= 1")):
         assert main(["estimate", "--policy", "baseline", *bad]) == 2

@@ -120,7 +120,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--budget", type=int, default=100_000,
                         help="episodes in all, CE stages included (default 100000)")
     parser.add_argument("--stage-fraction", type=float, default=0.5,
-                        help="at most this share of the budget adapts the proposal (default 0.5)")
+                        help="at most this share of the budget adapts the proposal, before the "
+                             "--refine stages (default 0.5)")
     parser.add_argument("--spread", type=float, default=1.5,
                         help="widen the final proposal's standard deviations by this factor "
                              "(default 1.5)")
@@ -132,7 +133,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="widen the proposal each refinement stage draws from by this "
                              "factor, to find the rest of the failure set (default 3)")
     parser.add_argument("--stage-size", type=int, default=None,
-                        help="episodes per CE stage (default: from the budget, 200 to 5000)")
+                        help="episodes per CE stage (default: from the budget, 200 to 2000)")
     parser.add_argument("--rho", type=float, default=0.1,
                         help="CE elite quantile (default 0.1)")
     parser.add_argument("--defensive", type=float, default=0.1,
@@ -333,7 +334,8 @@ def summarize_run(result: ImportanceRun | StratifiedRun, flown: Flown,
     else:
         n_ce = int(result.ce.samples.stage.shape[0])
         total, reached = n_ce + int(result.final.stage.shape[0]), result.ce.reached
-        detail = {"ce_stages": result.ce.history, "proposal": result.ce.proposal.describe()}
+        detail = {"ce_stages": result.ce.history, "proposal": result.ce.proposal.describe(),
+                  "ce_refinement_stages": result.ce.refined, "refine_room": result.refine_room}
         stages = result.ce.history
     crude = est.crude_equivalent()
     every = result.samples()[0] if isinstance(result, StratifiedRun) else Sample.concat(
@@ -352,14 +354,15 @@ def summarize_run(result: ImportanceRun | StratifiedRun, flown: Flown,
         "ce_reached_nmac": reached, "levels_m": [h["level_m"] for h in stages],
         **detail,
         "coordinates": space_of(flown.scenario).labels(),
-        "warnings": warnings(est, reached) + (stratum_notes(result)
-                                              if isinstance(result, StratifiedRun) else []),
+        "warnings": warnings(est, reached) + refine_notes(result, args.refine) + (
+            stratum_notes(result) if isinstance(result, StratifiedRun) else []),
         "wall_s": wall,
     }
 
 
 def settings(args: argparse.Namespace) -> dict[str, Any]:
-    """The search's settings as run (the defaults filled in), for the summary."""
+    """The search's settings as asked (defaults filled in; ``stage_size`` None: from the
+    budget), for the summary; what each search did is in its stages' records."""
     return {"method": args.method, "stage_fraction": args.stage_fraction,
             "stage_size": args.stage_size, "rho": args.rho, "defensive": args.defensive,
             "spread": args.spread, "refine": args.refine, "refine_spread": args.refine_spread}
@@ -380,6 +383,16 @@ def warnings(est: Estimate, reached: bool) -> list[str]:
         out.append(f"one episode carries {100 * est.max_weight_share:.0f} % of the estimate: "
                    "weight degeneracy")
     return out
+
+
+def refine_notes(result: ImportanceRun | StratifiedRun, asked: int) -> list[str]:
+    """The refinement stages a search's share of the budget had no room for."""
+    runs = result.runs if isinstance(result, StratifiedRun) else [result]
+    room = min(r.refine_room for r in runs)
+    if room >= asked:
+        return []
+    return [f"the budget leaves room for {room} of the --refine {asked} refinement stages "
+            f"(each search needs {asked + 1} stages beyond its CE share): raise --budget"]
 
 
 def stratum_notes(result: StratifiedRun) -> list[str]:

@@ -103,6 +103,8 @@ class StratifiedRun:
     def describe(self, space: EncounterSpace) -> list[dict[str, Any]]:
         return [{"stratum": st.label(space), "p_nominal": st.prob,
                  "ce_stages": r.ce.history, "ce_reached_nmac": r.ce.reached,
+                 "ce_stage_size": r.ce.history[0]["episodes"] if r.ce.history else 0,
+                 "ce_refinement_stages": r.ce.refined, "refine_room": r.refine_room,
                  "estimate_given_stratum": r.estimate.to_dict(),
                  "proposal": r.ce.proposal.describe()}
                 for st, r in zip(self.strata, self.runs, strict=True)]

@@ -123,7 +123,8 @@ class CEResult:
 def mixture_weights(samples: Sample, proposals: list[Proposal]) -> np.ndarray:
     """Balance-heuristic (deterministic-mixture) weights ``p / sum_t (n_t / n) q_t`` of every
     episode of ``samples``, stage t having drawn ``n_t`` of them from ``proposals[t]``: one
-    consistent weighting of all stages together, whichever stage drew an episode."""
+    consistent weighting of all stages together, whichever stage drew an episode. The stages
+    are numbered 0 .. len(proposals) - 1 (``Sample.stage``; the final sample's -1 is not one)."""
     counts = np.bincount(samples.stage, minlength=len(proposals)).astype(float)
     keep = counts > 0
     lq = np.stack([q.log_density(samples.u, samples.k)
@@ -147,14 +148,13 @@ def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
 
     With ``refine > 0`` the level also counts as reached once the stages together have found
     that many failures, and ``refine`` stages more (beyond ``max_stages`` if need be) follow:
-    each draws
-    from the current fit with its standard deviations widened by ``spread``; after it (and at
-    the stage that reaches the level) the proposal is refit on every failure found so far, all
-    stages together, with :func:`mixture_weights`. The fit
-    at the stage that first reaches the level only sees the part of the failure set its
-    proposal sampled, which is where the multilevel path arrived (on ``paper_psi4`` the narrow
-    tip of a wedge-shaped band whose mass lies elsewhere); the refinement lets it walk to the
-    rest of the set (docs/rare_events.md).
+    each draws from the current fit with its standard deviations widened by ``spread``; after
+    it (and at the stage that reaches the level) the proposal is refit, unsmoothed, on every
+    failure found so far, all stages together, with :func:`mixture_weights` (a coordinate no
+    failure uses keeps the fit before it). The fit at the stage that first reaches the level
+    only sees the part of the failure set its proposal sampled, which is where the multilevel
+    path arrived (on ``paper_psi4`` the narrow tip of a wedge-shaped band whose mass lies
+    elsewhere); the refinement lets it walk to the rest of the set (docs/rare_events.md).
     """
     prop = space.nominal()
     parts: list[Sample] = []
@@ -166,16 +166,17 @@ def cross_entropy(space: EncounterSpace, sim: Simulator, threshold: float,
     enough = max(10, int(rho * n_stage / 2))
     n_found = 0  # failures of every stage so far
     for t in itertools.count():
+        source = prop  # what this stage draws from: the fit, widened when it refines
         if reached:
             if refined >= refine:
                 break
-            prop = prop.widened(spread)
+            source = prop.widened(spread)
             refined += 1
         elif t >= max_stages:
             break
-        s = draw(space, prop, sim, rng, n_stage, t)
+        s = draw(space, source, sim, rng, n_stage, t)
         parts.append(s)
-        proposals.append(prop)
+        proposals.append(source)
         n_fail = int(s.nmac.sum())
         n_found += n_fail
         if reached or (refine > 0 and n_found >= enough):
@@ -272,12 +273,14 @@ class Estimate:
 
 @dataclass
 class ImportanceRun:
-    """What :func:`estimate` did: the CE stages, the final sample and its estimate."""
+    """What :func:`estimate` did: the CE stages, the final sample and its estimate;
+    ``refine_room``: the refinement stages the budget left room for (at most those asked)."""
 
     ce: CEResult
     final: Sample
     estimate: Estimate
     threshold: float
+    refine_room: int = 0
 
 
 def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: int,
@@ -302,7 +305,8 @@ def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: in
     if budget - n_stage < 1:
         raise ValueError(f"budget {budget} leaves no final sample after a CE stage of "
                          f"{n_stage} episodes")
-    # the refinement stages come out of the final sample's share, which keeps >= one stage
+    # the refinement stages come out of the final sample's share, which keeps >= one stage; a
+    # share with no room for them searches as without refinement (and says so: refine_room)
     refine = max(0, min(refine, (budget - stages * n_stage) // n_stage - 1))
     ce = cross_entropy(space, sim, threshold, rng, n_stage=n_stage, rho=rho,
                        max_stages=stages, defensive=defensive, refine=refine,
@@ -310,4 +314,4 @@ def estimate(space: EncounterSpace, sim: Simulator, threshold: float, budget: in
     n_final = budget - ce.samples.stage.shape[0]
     ce.proposal = ce.proposal.widened(spread)
     final = draw(space, ce.proposal, sim, rng, n_final, -1)
-    return ImportanceRun(ce, final, Estimate.of(final), threshold)
+    return ImportanceRun(ce, final, Estimate.of(final), threshold, refine)

@@ -1,9 +1,10 @@
 """Where the shipped policy's NMACs lie on paper_psi4, and where the CE search's proposal goes.
 
-    python docs/figures/rare_events/wedge.py [--brute 200000] [--seed 71]
+    python docs/figures/rare_events/wedge.py [--brute 400000] [--seed 71]
 
-Left: the North-East stratum's NMACs among ``--brute`` nominal encounters (ownship heading
-offset against the intruder's heading), with the proposal of the stage that first reached the
+Prints each stratum's NMACs among ``--brute`` nominal encounters of it (and the P(NMAC)
+they make together). Left: the North-East stratum's NMACs (ownship heading offset against
+the intruder's heading), with the proposal of the stage that first reached the
 NMAC level and the final proposal after the refinement stages, as 2-sigma boxes of their
 truncated normals (before the final ``--spread``); right: the same seed's search without
 refinement (``refine=0``). Writes wedge.png beside this file and prints what it drew.
@@ -28,7 +29,7 @@ from acas_marl.evaluation.rare_events import cross_entropy, draw, r_nmac  # noqa
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--brute", type=int, default=200_000)
+    ap.add_argument("--brute", type=int, default=400_000)
     ap.add_argument("--seed", type=int, default=71)
     args = ap.parse_args()
     import matplotlib
@@ -38,13 +39,29 @@ def main() -> None:
     from matplotlib.patches import Rectangle
 
     sc, sp, sim, _ = setup("pretrained", str(HERE / "paper_psi4.yaml"))
-    ne = strata(sp)[0].space
+    sts = strata(sp)
+    p_total = 0.0
+    for k, st in enumerate(sts):
+        b = draw(st.space, st.space.nominal(), sim, np.random.default_rng(12345 + k),
+                 args.brute, 0)
+        n_f = int(b.nmac.sum())
+        p_total += st.prob * n_f / args.brute
+        off = (st.space.coords[0].low + b.u[b.nmac, 0] * (st.space.coords[0].high
+                                                          - st.space.coords[0].low))
+        where = f", ownship offsets {off.min():.2f} to {off.max():.2f} deg" if n_f else ""
+        print(f"stratum {st.label(sp)}: {n_f} NMACs in {args.brute} encounters{where}")
+        if k == 0:
+            brute = b
+    print(f"P(NMAC) = {p_total:.3g} (the strata's NMAC rates, weighted 1/2 each)")
+    ne = sts[0].space
     co = ne.coords
     lo = np.array([c.low for c in co])
     span = np.array([c.high - c.low for c in co])
-    brute = draw(ne, ne.nominal(), sim, np.random.default_rng(12345), args.brute, 0)
     fails = lo + brute.u[brute.nmac] * span
-    print(f"{int(brute.nmac.sum())} NMACs in {args.brute} North-East encounters")
+    edge = fails[fails[:, 0] < -3.9]
+    print(f"North-East NMACs: median offset {np.median(fails[:, 0]):.2f} deg, tip at "
+          f"{fails[:, 0].max():.2f} deg; at offsets below -3.9 deg the intruder heading spans "
+          f"{edge[:, 1].min():.2f} to {edge[:, 1].max():.2f} deg")
     n_stage = 200  # what estimate() uses on paper_psi4's 10,000-episode budget (5,000 a stratum)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
     for ax, refine in zip(axes, (2, 0), strict=True):
