@@ -14,16 +14,22 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+@pytest.fixture(scope="session")
+def _mdp_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One temporary folder of MDP tables for the whole test session."""
+    return tmp_path_factory.mktemp("acas_cache")
+
+
 @pytest.fixture(scope="module")
-def mdp_table_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+def mdp_table_cache(_mdp_cache_dir: Path) -> Iterator[Path]:
     """A temporary cache of MDP tables (``ACAS_MARL_CACHE``) for one test module, so that the
-    tables its avoiders solve go there and not to the user's cache."""
+    tables its avoiders solve go there and not to the user's cache; the modules that use it
+    share it, so each table is solved once per session (a solve takes seconds)."""
     from acas_marl.sim.avoiders.mdp_table import CACHE_ENV
 
     mp = pytest.MonkeyPatch()
-    path = tmp_path_factory.mktemp("acas_cache")
-    mp.setenv(CACHE_ENV, str(path))
-    yield path
+    mp.setenv(CACHE_ENV, str(_mdp_cache_dir))
+    yield _mdp_cache_dir
     mp.undo()
 
 

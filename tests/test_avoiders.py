@@ -255,7 +255,8 @@ aircraft:
 """
 
 
-@pytest.mark.parametrize("name", AVOIDERS)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "mdp" else n
+                                  for n in AVOIDERS])  # mdp: solves its own table (~5 s)
 def test_control_names_an_avoider(name: str) -> None:
     sc = load_scenario_text(YAML.replace("CONTROL", name).replace("GOAL", "goal: {x: 9.6, "
                                                                           "y: 100.0}"))
