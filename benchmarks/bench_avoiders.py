@@ -18,9 +18,8 @@ status checks; both are printed). An avoider's encounters last longer than the b
 where they collide (an NMAC ends an episode), so the ratio also counts that work.
 ``--clock cpu`` times with ``time.thread_time`` (the engine and its kernels run in this one
 thread): on a machine shared with other jobs it counts this run's own work, not the waits for
-a core. ``--period P`` flies
-the avoiders with a decision period of P seconds (``MVP(period=P)`` etc.; default: every step,
-as the CLI flies them).
+a core. ``--period P`` flies the avoiders with a decision period of P seconds
+(``MVP(period=P)`` etc.; default: every step, as the CLI flies them).
 """
 
 from __future__ import annotations
@@ -65,6 +64,14 @@ class Row:
 CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 
 
+def controllers(sc: Any, names: Sequence[str], period: float | None) -> dict[str, Any]:
+    """The baselines' controllers (``BASELINES``), then each avoider's, by name."""
+    out = {"straight": baseline_controllers(sc), "fly_to_goal": scripted_controllers(
+        sc, "fly_to_goal")}
+    out.update({n: scripted_controllers(sc, n, period=period) for n in names})
+    return out
+
+
 def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
             names: Sequence[str] = AVOIDERS, clock: str = "wall",
             period: float | None = None) -> list[Row]:
@@ -73,9 +80,7 @@ def measure(scenario: str, episodes: int, batch: int | None, repeats: int,
     sc = resolve_scenario(scenario)
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
-    ctrls = {"straight": baseline_controllers(sc), "fly_to_goal": scripted_controllers(
-        sc, "fly_to_goal")}
-    ctrls.update({n: scripted_controllers(sc, n, period=period) for n in names})
+    ctrls = controllers(sc, names, period)
     for c in ctrls.values():  # compile (or load from numba's cache), build MDP tables
         run_batched(sc, seeds[:64], c, batch=batch, initial_states=init[:64])
     rates: dict[str, list[float]] = {k: [] for k in ctrls}
@@ -104,9 +109,7 @@ def breakdown(scenario: str, episodes: int, batch: int | None,
     sc = resolve_scenario(scenario)
     seeds = eval_seeds(0, episodes)
     init = encounters(sc, seeds)
-    ctrls = {"straight": baseline_controllers(sc), "fly_to_goal": scripted_controllers(
-        sc, "fly_to_goal")}
-    ctrls.update({n: scripted_controllers(sc, n, period=period) for n in names})
+    ctrls = controllers(sc, names, period)
     spent = {"act": 0.0, "step": 0.0}
 
     def timed(f: Callable[..., Any], key: str) -> Callable[..., Any]:
