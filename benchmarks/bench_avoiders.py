@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from acas_marl.evaluation.controllers import Controller
 from acas_marl.evaluation.engine import (
     BATCH_SCRIPTED,
     baseline_controllers,
@@ -45,6 +46,7 @@ from acas_marl.evaluation.engine import (
 )
 from acas_marl.seeding import eval_seeds
 from acas_marl.sim.core import Core
+from acas_marl.sim.scenario import Scenario
 from acas_marl.sim.scenario_io import resolve_scenario
 
 AVOIDERS = ("mvp", "vo", "mdp")
@@ -64,7 +66,8 @@ class Row:
 CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 
 
-def controllers(sc: Any, names: Sequence[str], period: float | None) -> dict[str, Any]:
+def controllers(sc: Scenario, names: Sequence[str],
+                period: float | None) -> dict[str, dict[int, Controller]]:
     """The baselines' controllers (``BASELINES``), then each avoider's, by name."""
     out = {"straight": baseline_controllers(sc), "fly_to_goal": scripted_controllers(
         sc, "fly_to_goal")}
