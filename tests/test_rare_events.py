@@ -184,8 +184,8 @@ def test_refinement_refits_on_every_failure_found() -> None:
     with_none = cross_entropy(sp, sim, 19.2, np.random.default_rng(1), n_stage=1000)
     assert with_none.refined == 0 and not any(h.get("refine") for h in with_none.history)
     # without refinement the search ends with the smoothed fit of the last stage's failures
-    last = with_none.samples.stage == with_none.samples.stage.max()
-    s = Sample.concat([with_none.samples])
+    s = with_none.samples
+    last = s.stage == s.stage.max()
     m = last & s.nmac
     expect = fit(with_none.proposals[-1], s.u[m], s.k[m], s.weight[m], 0.9)
     assert np.allclose(with_none.proposal.mu, expect.mu)
