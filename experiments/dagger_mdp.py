@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -45,14 +46,15 @@ MIX = {"random_encounters": 4, "crossing": 1, "overtaking": 1, "head_on": 1, "pa
 
 
 class Shadowed:
-    """The actor (or, with ``expert=True``, the MDP logic) flies; the MDP logic labels every
-    state of a flying ownship. Both read the same observations and info."""
+    """The actor (or, with ``expert_flies=True``, the expert) flies; the expert labels every
+    state of a flying ownship. The expert is the MDP logic, or with ``shield`` that policy
+    while the logic advises clear of conflict; all read the same observations and info."""
 
     uses_obs = True
     uses_info = True
 
-    def __init__(self, mdp: Any, actor: Any, expert: bool, shield: Any = None) -> None:
-        self.mdp, self.actor, self.expert, self.shield = mdp, actor, expert, shield
+    def __init__(self, mdp: Any, actor: Any, expert_flies: bool, shield: Any = None) -> None:
+        self.mdp, self.actor, self.expert_flies, self.shield = mdp, actor, expert_flies, shield
         self.obs: list[np.ndarray] = []
         self.labels: list[np.ndarray] = []
 
@@ -69,11 +71,11 @@ class Shadowed:
         flying = self.mdp.traffic(info)[3][:, self.mdp.index] == ACTIVE
         self.obs.append(np.asarray(obs[flying], np.float32))
         self.labels.append(np.asarray(a_mdp[flying], np.float32))
-        return np.asarray(a_mdp if self.expert else self.actor.act(obs, info))
+        return np.asarray(a_mdp if self.expert_flies else self.actor.act(obs, info))
 
 
 def rollouts(model: Any, scenarios: Mapping[str, Any], it: int, per_unit: int, seed: int,
-             expert: bool, shield: Any = None
+             expert_flies: bool, shield: Any = None
              ) -> tuple[np.ndarray, np.ndarray, dict[str, tuple[float, float]]]:
     """One iteration's labelled states, and each scenario's (NMAC, GOAL) rate of the flier."""
     from acas_marl.evaluation.controllers import SB3Controller
@@ -85,7 +87,7 @@ def rollouts(model: Any, scenarios: Mapping[str, Any], it: int, per_unit: int, s
     obs, labels, rates = [], [], {}
     for k, (name, sc) in enumerate(scenarios.items()):
         ((i0, mdp),) = scripted_controllers(sc, "mdp").items()
-        flier = Shadowed(mdp, actor, expert, shield)
+        flier = Shadowed(mdp, actor, expert_flies, shield)
         n = per_unit * MIX[name]
         seeds = callback_seeds(seed, n, start=10**8 + (it * len(MIX) + k) * 10**6)
         res = run_batched(sc, seeds, {i0: flier}, batch=4096)
@@ -126,7 +128,7 @@ def fit(model: Any, obs: np.ndarray, labels: np.ndarray, epochs: int, seed: int)
     return loss_sum / x.shape[0]
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("out", type=Path)
     ap.add_argument("--iterations", type=int, default=10)
@@ -162,7 +164,7 @@ def main(argv: list[str] | None = None) -> None:
     for it in range(args.iterations + 1):
         t0 = time.perf_counter()
         obs, labels, rates = rollouts(model, scenarios, it, args.encounters, args.seed,
-                                      expert=it == 0, shield=shield)
+                                      expert_flies=it == 0, shield=shield)
         who = f"the expert ({args.expert})" if it == 0 else f"dagger_{it}"
         print(f"iteration {it}, {who} flies: {obs.shape[0]:,} states, "
               f"{time.perf_counter() - t0:.0f} s; "
@@ -179,7 +181,8 @@ def main(argv: list[str] | None = None) -> None:
         shutil.copy(src.with_suffix(".yaml"), args.out / f"dagger_{it + 1}.yaml")
         print(f"  fit: mse {mse:.4f}, {time.perf_counter() - t0:.0f} s -> "
               f"{args.out / f'dagger_{it + 1}.zip'}", flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

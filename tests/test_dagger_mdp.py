@@ -48,12 +48,12 @@ def test_shield_labels_are_the_policy_unless_the_mdp_alerts_and_only_flying_rows
     mdp = _FakeMDP(np.array([0.3, -1.0, 0.5, 1.0]), np.array([COC, 4, 1, COC]),
                    np.array([True, True, True, False]))
     obs = np.arange(8, dtype=float).reshape(4, 2)
-    shielded = dm.Shadowed(mdp, _Const(0.9), expert=False, shield=_Const(-0.2))
+    shielded = dm.Shadowed(mdp, _Const(0.9), expert_flies=False, shield=_Const(-0.2))
     flown = shielded.act(obs, {})
     np.testing.assert_array_equal(flown, [0.9] * 4)  # the actor flies
     np.testing.assert_array_equal(shielded.labels[0], np.float32([-0.2, -1.0, 0.5]))
     np.testing.assert_array_equal(shielded.obs[0], obs[:3].astype(np.float32))
-    plain = dm.Shadowed(mdp, _Const(0.9), expert=True)
+    plain = dm.Shadowed(mdp, _Const(0.9), expert_flies=True)
     np.testing.assert_array_equal(plain.act(obs, {}), mdp.actions)  # the expert flies
     np.testing.assert_array_equal(plain.labels[0], np.float32([0.3, -1.0, 0.5]))
 
@@ -84,7 +84,8 @@ def test_a_small_run_writes_loadable_policies(tmp_path: Path, mdp_table_cache: P
     from acas_marl.evaluation.controllers import load_policy
 
     dm = _module()
-    dm.main([str(tmp_path), "--iterations", "1", "--encounters", "5", "--expert", "shield"])
+    args = [str(tmp_path), "--iterations", "1", "--encounters", "5", "--expert", "shield"]
+    assert dm.main(args) == 0
     ctrl = load_policy(tmp_path / "dagger_1.zip")
     assert ctrl.act(np.zeros((3, ctrl.obs_dim), np.float32), {}).shape == (3,)
     assert (tmp_path / "dagger_1.yaml").is_file()
