@@ -2,6 +2,9 @@
 
 Nothing in a file is evaluated: activation functions are named from a fixed list, schedules
 are ``lin_<start>`` strings, and unknown keys are refused with the valid ones listed.
+Besides PPO's own arguments a file may name its ``scenario``, a ``select`` rule for the best
+model (:mod:`acas_marl.training.selection`) and an ``init_policy`` to start from
+(:mod:`acas_marl.training.init_policy`).
 """
 
 from __future__ import annotations
@@ -34,7 +37,8 @@ PPO_KEYS = (
 )
 #: Further keys of a hyperparameter file (rl-baselines3-zoo's names, and ``timeout``).
 OTHER_KEYS = ("n_timesteps", "n_envs", "vec", "policy", "env_kwargs", "timeout", "normalize",
-              "eval_episodes", "algo", "cost_limit", "lagrangian", "scenario", "select")
+              "eval_episodes", "algo", "cost_limit", "lagrangian", "scenario", "select",
+              "init_policy")
 #: How PPO treats an episode that ran out of time (see :func:`timeout_is_terminal`).
 TIMEOUT_MODES = ("bootstrap", "terminal")
 #: Vectorisations of the training envs: SB3's DummyVecEnv or acas_marl's batched VecEnv.

@@ -54,6 +54,7 @@ from acas_marl.training.hyperparams import (
     normalize_option,
     ppo_kwargs,
 )
+from acas_marl.training.init_policy import load_init_policy, resolve_init_policy, warm_start
 from acas_marl.training.lagrangian import build_model, resolve_algo
 from acas_marl.training.monitor import make_monitor
 from acas_marl.training.selection import (
@@ -119,7 +120,9 @@ def _resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     if args.heading_encoding is not None:
         sc = sc.with_overrides(observation=dataclasses.replace(
             sc.observation, heading_encoding=args.heading_encoding))
+    init = resolve_init_policy(hp.get("init_policy"), seed, where)
     return {
+        "init_policy": init, "init_model": None if init is None else load_init_policy(init, sc),
         "scenario": sc, "scenario_arg": scenario_name, "steps": steps, "n_envs": n_envs,
         "seed": seed, "hyperparams_file": None if args.hyperparams is None
         else str(args.hyperparams), "hyperparams": hp, "ppo_kwargs": kwargs, "algo": algo,
@@ -187,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
         "env_id": ENV_ID,
         "scenario": settings["scenario_arg"],
         "algo": settings["algo"],
+        "init_policy": settings["init_policy"],
         "scenario_name": sc.name,
         "scenario_file": scenario_file.name,
         "heading_encoding": sc.observation.heading_encoding,
@@ -219,6 +223,8 @@ def run(args: argparse.Namespace) -> int:
     model = build_model(settings["algo"], env, settings["seed"], run_dir,
                         settings["ppo_kwargs"], settings["hyperparams"],
                         f"--hyperparams {settings['hyperparams_file']}")
+    if settings["init_model"] is not None:
+        warm_start(model, settings["init_model"], settings["init_policy"])
     state: dict[str, Any] = {"timesteps": 0, "best_mean_reward": None, "best_timesteps": None,
              "eval_episodes_done": 0, "last_checkpoint": None, "segments": []}
     _notices(model, settings["steps"], settings["eval_freq"])
