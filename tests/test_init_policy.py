@@ -28,6 +28,7 @@ def test_a_shipped_name_a_path_and_the_seed_placeholder_resolve(tmp_path: Path) 
     (5, "init_policy must be a shipped policy's name"),
     ("", "init_policy must be a shipped policy's name"),
     ("nowhere/model.zip", "init_policy 'nowhere/model.zip': no such policy file"),
+    ("mvp", "init_policy 'mvp' is a scripted policy"),
     ("runs/{run}.zip", "the only placeholder a path may hold is {seed}"),
 ])
 def test_bad_values_are_one_line_errors(value: object, message: str) -> None:

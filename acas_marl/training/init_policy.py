@@ -1,8 +1,9 @@
 """Warm starts: ``init_policy:`` in a hyperparameter file starts PPO from a policy file.
 
-The policy to start from is a shipped policy's name (``general``, ``paper``, ...) or an SB3
-``.zip`` path (``{seed}`` in it stands for the run's seed, so three seeds of a fine-tuning run
-can each start from their own earlier run). It is read by the safe loader
+The policy to start from is named as ``--policy`` names one: a shipped policy's name
+(``general``, ``paper``, ...), an SB3 ``.zip`` or a run directory (its best model); ``{seed}``
+in it stands for the run's seed, so three seeds of a fine-tuning run can each start from their
+own earlier run. It is read by the safe loader
 (:func:`acas_marl.policy_file.load_safe`: nothing in the file is unpickled or run), and its
 whole policy (actor, critic and action noise) replaces the freshly built one's before the
 first rollout; the optimizer starts fresh. Its observations and actions must have the run's
@@ -16,38 +17,42 @@ run continues from its checkpoint, so the initial policy is read only at the sta
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from acas_marl import pretrained
 from acas_marl.errors import UserError
+from acas_marl.run_record import resolve_policy
 
 
 def resolve_init_policy(value: Any, seed: int, where: str) -> str | None:
-    """The file ``init_policy: value`` names (a shipped policy's name, or a path with
-    ``{seed}`` replaced), or None when the setting is absent.
+    """The file ``init_policy: value`` names, or None when the setting is absent. ``value`` is
+    what ``--policy`` takes (:func:`acas_marl.run_record.resolve_policy`: a shipped policy's
+    name, a ``.zip``, a run directory for its best model) less the scripted policies, with
+    ``{seed}`` replaced by the run's seed.
 
     Raises:
-        UserError: not a string, or no such policy file.
+        UserError: not a string, another placeholder, no such file, or a scripted policy.
     """
     if value is None:
         return None
     if not isinstance(value, str) or not value.strip():
         raise UserError(f"{where}: init_policy must be a shipped policy's name "
-                        f"({', '.join(pretrained.available())}) or a policy .zip path, "
-                        f"got {value!r}")
-    if value in pretrained.available() and not Path(value).exists():
-        return str(pretrained.path(value))
+                        f"({', '.join(pretrained.available())}), a policy .zip or a run "
+                        f"directory, got {value!r}")
     try:
-        path = Path(value.format(seed=seed))
+        name = value.format(seed=seed)
     except (KeyError, IndexError, ValueError):
         raise UserError(f"{where}: init_policy {value!r}: the only placeholder a path may "
                         "hold is {seed}") from None
-    if not path.is_file() and path.suffix != ".zip" and path.with_suffix(".zip").is_file():
-        path = path.with_suffix(".zip")
-    if not path.is_file():
-        raise UserError(f"{where}: init_policy {str(path)!r}: no such policy file")
-    return str(path)
+    try:
+        policy = resolve_policy(name)
+    except UserError:
+        raise UserError(f"{where}: init_policy {name!r}: no such policy file or run "
+                        "directory") from None
+    if policy.path is None:
+        raise UserError(f"{where}: init_policy {name!r} is a scripted policy; give a policy "
+                        "file to start from")
+    return str(policy.path)
 
 
 def load_init_policy(path: str, scenario: Any) -> Any:
